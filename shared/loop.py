@@ -65,6 +65,11 @@ class CycleStats:
         if missed:
             self.missed += 1
 
+    @property
+    def last_start_ns(self) -> int:
+        """monotonic_ns of the last recorded cycle's start (0 before the first)."""
+        return self._last_start_ns
+
     def gap_missed(self, arrival_ns: int) -> bool:
         """For input-driven loops: an input arriving > 1.5x nominal after the previous is a miss."""
         return bool(self._last_start_ns) and arrival_ns - self._last_start_ns > 1.5 * self.nominal_ns
@@ -157,6 +162,15 @@ def promote_other_threads(priority: int) -> int:
         except OSError:
             pass
     return changed
+
+
+def promote_current_thread(priority: int) -> bool:
+    """SCHED_FIFO ``priority`` for the calling thread (False if not permitted)."""
+    try:
+        os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (OSError, AttributeError):
+        return False
 
 
 def quiet_gc() -> None:

@@ -2,7 +2,8 @@
 
 A service declares its ports in ``configure()`` (subscriptions, publishers,
 buffers), does its work in ``step(tick, t_s)`` (fixed-rate) or in subscriber
-callbacks (input-driven), and gets for free: a liveliness token, a 1 Hz
+callbacks (input-driven), and gets for free: a liveliness token, a 50 Hz
+heartbeat (shared/health.py; paused while a fixed-rate loop makes no progress), a 1 Hz
 diagnostics message (loop statistics, drop counters, RSS), events, signal
 handling (SIGINT/SIGTERM -> clean stop), gc freezing and optional SCHED_FIFO.
 
@@ -26,7 +27,16 @@ import psutil
 
 from shared import msgs, topics
 from shared.config import ConfigError, load_dataclass
-from shared.loop import CycleStats, FixedRateLoop, LatencyWindow, promote_other_threads, quiet_gc, try_realtime
+from shared.health import HEARTBEAT_PERIOD_S
+from shared.loop import (
+    CycleStats,
+    FixedRateLoop,
+    LatencyWindow,
+    promote_current_thread,
+    promote_other_threads,
+    quiet_gc,
+    try_realtime,
+)
 from shared.transport import Bus, TransportError
 
 C = TypeVar("C")
@@ -53,6 +63,7 @@ class Service:
         self._loop: FixedRateLoop | None = None
         self._diag_pub = bus.publisher(topics.diagnostics(self.name))
         self._event_pub = bus.publisher(topics.events(self.name))
+        self._heartbeat_pub = bus.publisher(topics.heartbeat(self.name))
         self._process = psutil.Process()
         self.latencies: list[LatencyWindow] = []  # end-to-end latencies this service measures
         self.diag_period_s = 1.0
@@ -115,6 +126,38 @@ class Service:
             except Exception:  # noqa: BLE001 - diagnostics must never take the service down
                 self.counters.inc("diag_error")
 
+    def _progressing(self, now_ns: int) -> bool:
+        """A fixed-rate loop that has not started a cycle for 3 periods (at least 50 ms) is
+        stuck: its heartbeat pauses so the supervisor reports it. Input-driven services may
+        legitimately idle (no input), so only their process is vouched for."""
+        if not self.rate_hz or self.stats.cycles == 0:
+            return True
+        limit_ns = max(3e9 / self.rate_hz, 5e7)
+        return now_ns - self.stats.last_start_ns <= limit_ns
+
+    def _heartbeat_loop(self) -> None:
+        if self.realtime_granted:
+            promote_current_thread(REALTIME_WORKER_PRIORITY)
+        hb = msgs.Heartbeat(service=self.name, period_s=HEARTBEAT_PERIOD_S)
+        period_ns = int(HEARTBEAT_PERIOD_S * 1e9)
+        next_ns = time.monotonic_ns()
+        while True:
+            next_ns += period_ns
+            delay = (next_ns - time.monotonic_ns()) * 1e-9
+            if delay < 0:  # woke late (preempted): re-anchor instead of bursting
+                next_ns = time.monotonic_ns()
+                delay = 0.0
+            if self._stop.wait(delay):
+                return
+            if not self._progressing(time.monotonic_ns()):
+                self.counters.inc("heartbeat_withheld")
+                continue
+            hb.loop_cycles = self.stats.cycles
+            try:
+                self._heartbeat_pub.publish(hb)
+            except Exception:  # noqa: BLE001 - supervision output must never take the service down
+                self.counters.inc("heartbeat_error")
+
     # -- lifecycle ----------------------------------------------------------
     def run(self, max_ticks: int | None = None, install_signals: bool = True) -> None:
         if install_signals and threading.current_thread() is threading.main_thread():
@@ -134,6 +177,8 @@ class Service:
         self.state = "active"
         diag = threading.Thread(target=self._diag_loop, name=f"{self.name}-diag", daemon=True)
         diag.start()
+        beat = threading.Thread(target=self._heartbeat_loop, name=f"{self.name}-heartbeat", daemon=True)
+        beat.start()
         try:
             if self.rate_hz:
                 self._loop = FixedRateLoop(self.rate_hz, self.step, stats=self.stats)
@@ -145,6 +190,7 @@ class Service:
         finally:
             self.state = "stopping"
             self._stop.set()
+            beat.join(timeout=1.0)  # its last heartbeat is in the final sent counts
             if self.close_inputs_on_stop:
                 self.bus.close_subscribers()  # no callback may publish after the final counts
             try:

@@ -12,6 +12,7 @@ QoS choice (see QoS in shared/transport.py):
 - TELEMETRY (crowd, gait, pose, diagnostics, viz): default priority, batched,
   BLOCK so the recorder sees everything.
 - EVENTS: low-latency but non-critical, BLOCK.
+- HEALTH (heartbeats): high priority, express, DROP: never blocks on a stopped peer.
 """
 
 from __future__ import annotations
@@ -55,6 +56,10 @@ def diagnostics(service: str) -> Topic:
 
 def events(service: str) -> Topic:
     return Topic(f"events/{service}", msgs.Event, QoS.EVENTS)
+
+
+def heartbeat(service: str) -> Topic:
+    return Topic(f"health/{service}", msgs.Heartbeat, QoS.HEALTH)
 
 
 def liveliness_key(service: str) -> str:

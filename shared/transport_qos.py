@@ -12,6 +12,9 @@ class QoS(enum.Enum):
     PLAN = (zenoh.Priority.INTERACTIVE_HIGH, True, zenoh.CongestionControl.BLOCK)
     TELEMETRY = (zenoh.Priority.DATA, False, zenoh.CongestionControl.BLOCK)
     EVENTS = (zenoh.Priority.INTERACTIVE_LOW, True, zenoh.CongestionControl.BLOCK)
+    # DROP: a heartbeat must never block on a stopped peer (that would make a healthy
+    # sender look stalled); a late one is worthless anyway
+    HEALTH = (zenoh.Priority.INTERACTIVE_HIGH, True, zenoh.CongestionControl.DROP)
 
     @property
     def priority(self) -> zenoh.Priority:

@@ -5,11 +5,13 @@
 
 Per (service, fault): launch the stack, let the robot walk ``--after`` sim seconds,
 inject the fault, observe ``--observe`` seconds, and report: how long until the
-others noticed (liveliness loss seen on the bus; for SIGSTOP, which keeps the
-socket open, the first data-path reaction: the sim's damping fallback or the MPC's
-goal fallback), what the robot did (fell / kept walking / stopped), whether a
+stack noticed (the first of: the launcher's heartbeat watchdog reporting the
+service stalled, liveliness loss, the sim's damping fallback, the MPC's goal
+fallback; SIGSTOP keeps the socket open, so only the heartbeat or a data-path
+reaction sees it), what the robot did (fell / kept walking / stopped), whether a
 restarted service rejoined, and for the recorder how many messages the recovered
-log kept. Expected behaviour: ARCHITECTURE.md "Failure behaviour".
+log kept and how long before the kill its last one was logged (at most one chunk
+= one flush period lost). Expected behaviour: ARCHITECTURE.md "Failure behaviour".
 """
 
 from __future__ import annotations
@@ -46,7 +48,10 @@ class FaultResult:
     walked_after_m: float = 0.0
     rejoined: bool | None = None
     rejoin_s: float | None = None
+    heartbeat_ms: float | None = None
+    lost_window_ms: float | None = None  # recorder kill: kill time - last recovered message's log time
     mpc_fallback: bool = False
+    mpc_fallback_ms: float | None = None  # first switch of the MPC to its goal fallback after the fault
     sim_damping: bool = False
     goal_reached: bool = False
     note: str = ""
@@ -59,12 +64,14 @@ class Watch:
         self.t_back: float | None = None
         self.t_damping: float | None = None
         self.t_fallback: float | None = None
+        self.t_stalled: float | None = None
         self.fell = False
         self.pose: msgs.BasePose | None = None
         self.inject_t: float | None = None
         self.fallback_before = False
         bus.watch_alive(self._alive)
         bus.subscribe(topics.events("sim"), self._event)
+        bus.subscribe(topics.events("launcher"), self._supervisor)
         bus.subscribe(topics.BASE_POSE, self._pose)
         bus.subscribe(topics.STEP_COMMAND, self._step)
 
@@ -83,6 +90,10 @@ class Watch:
         damping_on = e.type == msgs.EventType.EVENT_MODE_CHANGE and e.value == 1.0
         if damping_on and self.inject_t is not None and self.t_damping is None:
             self.t_damping = time.monotonic()
+
+    def _supervisor(self, e: msgs.Event) -> None:
+        if self.inject_t is not None and self.t_stalled is None and e.text == f"stalled:{self.target}":
+            self.t_stalled = time.monotonic()
 
     def _pose(self, p: msgs.BasePose) -> None:
         self.pose = p
@@ -113,6 +124,7 @@ def run_fault(service: str, fault: str, scenario: str, after_s: float, observe_s
     )
     launcher = Launcher(launch, out, namespace=namespace, env=env, quiet=True)
     res = FaultResult(service=service, fault=fault)
+    started_wall = time.time()
     launcher.start()
     bus = Bus("faults", namespace=namespace, router=env[ENV_ROUTER])
     watch = Watch(bus, service)
@@ -146,16 +158,20 @@ def run_fault(service: str, fault: str, scenario: str, after_s: float, observe_s
     finally:
         bus.close()
         launcher.stop()
-    candidates = [
-        ("liveliness", watch.t_lost),
-        ("sim damping", watch.t_damping),
-        ("mpc goal fallback", watch.t_fallback),
-    ]
+    # what counts as noticing: supervision (heartbeat watchdog, liveliness) for every service, and
+    # the sim's damping fallback for the WBC (its own 20 ms command timeout). The MPC's goal
+    # fallback is a reaction, reported apart: it also switches for reasons of its own.
+    candidates = [("heartbeat", watch.t_stalled), ("liveliness", watch.t_lost)]
+    if service == "wbc":
+        candidates.append(("sim damping", watch.t_damping))
     first = min(((t, name) for name, t in candidates if t is not None), default=None)
     if first is not None:
         res.detected_ms = (first[0] - watch.inject_t) * 1e3
         res.detected_by = first[1]
+    if watch.t_fallback is not None:
+        res.mpc_fallback_ms = (watch.t_fallback - watch.inject_t) * 1e3
     res.liveliness_ms = None if watch.t_lost is None else (watch.t_lost - watch.inject_t) * 1e3
+    res.heartbeat_ms = None if watch.t_stalled is None else (watch.t_stalled - watch.inject_t) * 1e3
     res.fell = watch.fell
     res.mpc_fallback = watch.t_fallback is not None
     res.sim_damping = watch.t_damping is not None
@@ -163,36 +179,48 @@ def run_fault(service: str, fault: str, scenario: str, after_s: float, observe_s
         res.rejoined = watch.t_back is not None
         res.rejoin_s = None if watch.t_back is None else watch.t_back - watch.inject_t
     if service == "recorder" and fault in ("kill", "restart"):
-        res.note = _recover_note(out)
+        res.note, res.lost_window_ms = _recover_note(out, int(watch.inject_t * 1e9), started_wall)
     return res
 
 
-def _recover_note(out: Path) -> str:
-    from services.recorder.recover import RecoverError, recover
+def _recover_note(out: Path, kill_ns: int, started_wall: float) -> tuple[str, float | None]:
+    """Recover the killed recorder's file; how long before the kill its last message was logged.
 
-    files = sorted(out.glob("*.mcap"))
+    log_time is the recorder's CLOCK_MONOTONIC receive time, the clock of ``kill_ns``. With a
+    forced chunk close every flush period, at most one period (+ one drain) may be missing.
+    """
+    from services.recorder.recover import RecoverError, recover
+    from shared.mcap_io import McapFile
+
+    # this run's files only (the output folder may hold earlier runs); the first is the killed one
+    files = sorted(p for p in out.glob("*.mcap") if p.stat().st_mtime >= started_wall)
     if not files:
-        return "no log"
+        return "no log", None
     try:
         rep = recover(files[0], out / "recovered.mcap")
     except RecoverError as exc:
-        return f"recover failed: {exc}"
-    return f"log of the killed recorder: {rep.messages} messages recovered"
+        return f"recover failed: {exc}", None
+    last_ns = max((m.log_time_ns for m in McapFile(out / "recovered.mcap").messages()), default=0)
+    window_ms = (kill_ns - last_ns) / 1e6 if last_ns else None
+    window = "-" if window_ms is None else f"{window_ms:.0f} ms"
+    return f"killed recorder's log: {rep.messages} messages recovered, last one {window} before the kill", window_ms
 
 
 def table(results: list[FaultResult]) -> str:
     lines = [
-        "| service | fault | detected (ms) | by | liveliness lost (ms) | fell | walked after (m) | rejoined (s) "
-        "| note |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| service | fault | detected (ms) | by | heartbeat stall (ms) | liveliness lost (ms) | MPC fallback (ms) "
+        "| fell | walked after (m) | rejoined (s) | note |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         det = "-" if r.detected_ms is None else f"{r.detected_ms:.0f}"
         live = "-" if r.liveliness_ms is None else f"{r.liveliness_ms:.0f}"
+        beat = "-" if r.heartbeat_ms is None else f"{r.heartbeat_ms:.0f}"
+        fb = "-" if r.mpc_fallback_ms is None else f"{r.mpc_fallback_ms:.0f}"
         rej = "-" if r.rejoined is None else (f"{r.rejoin_s:.1f}" if r.rejoined else "no")
         lines.append(
-            f"| {r.service} | {r.fault} | {det} | {r.detected_by or '-'} | {live} | {'YES' if r.fell else 'no'} | "
-            f"{r.walked_after_m:.2f} | {rej} | {r.note} |"
+            f"| {r.service} | {r.fault} | {det} | {r.detected_by or '-'} | {beat} | {live} | {fb} | "
+            f"{'YES' if r.fell else 'no'} | {r.walked_after_m:.2f} | {rej} | {r.note} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -2,7 +2,12 @@
 
 Each service is ``python -m <module> <args>`` in its own process group with
 stdout+stderr in ``<log_dir>/<name>.log``. Liveliness comes from the
-services' Zenoh tokens (``<ns>/alive/<name>``); a process that exits is
+services' Zenoh tokens (``<ns>/alive/<name>``) and their heartbeats
+(``<ns>/health/<name>``, shared/health.py): a service silent for 75 ms is reported
+stalled (SIGSTOP, a hung loop) long before its session lease would expire. Both
+kinds of transition are printed and published on ``<ns>/events/launcher``
+(``stalled:<name>`` EVENT_FAULT, ``resumed:<name>`` / ``alive:<name>`` EVENT_PEER_JOINED,
+``lost:<name>`` EVENT_PEER_LOST). A process that exits is
 restarted according to its policy (with a delay and a cap); Ctrl-C stops
 services in reverse start order: stop signal, then SIGKILL after the timeout.
 """
@@ -19,7 +24,12 @@ import time
 from pathlib import Path
 
 from services.launch.spec import LaunchSpec, ServiceSpec
-from shared.transport import ENV_NAMESPACE, ENV_ROUTER, Bus
+from shared import msgs, topics
+from shared.health import HealthMonitor
+from shared.loop import promote_other_threads
+from shared.transport import ENV_NAMESPACE, ENV_ROUTER, Bus, Publisher
+
+SUPERVISOR_PRIORITY = 20  # SCHED_FIFO; control loops run at 50, their workers at 45
 
 
 def _die_with_parent() -> None:
@@ -119,11 +129,23 @@ class Launcher:
         self.lost_at: dict[str, float] = {}
         self.quiet = quiet
         self._bus: Bus | None = None
+        self._events: Publisher | None = None
+        self.events_sent = 0  # supervision events published (stall / lost / resumed)
+        self.health: HealthMonitor | None = None
         self._stopping = threading.Event()
 
     def say(self, text: str) -> None:
         if not self.quiet:
             print(f"[launch] {text}", flush=True)
+
+    def _report(self, kind: int, text: str, value: float = 0.0) -> None:
+        pub = self._events
+        if pub is not None and not self._stopping.is_set():
+            try:
+                pub.publish(msgs.Event(type=kind, text=text, value=value))
+                self.events_sent = pub.sent
+            except Exception:  # noqa: BLE001 - reporting must not end supervision (bus closing)
+                pass
 
     def _on_alive(self, name: str, alive: bool) -> None:
         self.alive[name] = alive
@@ -132,11 +154,32 @@ class Launcher:
             self.alive_since[name] = now
         else:
             self.lost_at[name] = now
+        if not self._stopping.is_set():
+            self._report(
+                msgs.EventType.EVENT_PEER_JOINED if alive else msgs.EventType.EVENT_PEER_LOST,
+                f"{'alive' if alive else 'lost'}:{name}",
+            )
+
+    def _on_health(self, name: str, healthy: bool, silence_s: float) -> None:
+        if self._stopping.is_set():
+            return
+        if healthy:
+            if self.health is not None and self.health.stalls.get(name):
+                self.say(f"{name}: heartbeats resumed")
+                self._report(msgs.EventType.EVENT_PEER_JOINED, f"resumed:{name}")
+            return
+        self.say(f"{name}: STALLED (no heartbeat for {silence_s * 1e3:.0f} ms)")
+        self._report(msgs.EventType.EVENT_FAULT, f"stalled:{name}", silence_s)
 
     def _ensure_bus(self) -> None:
         if self._bus is None:
             self._bus = Bus("launcher", namespace=self.namespace, router=self.router)
+            self._events = self._bus.publisher(topics.events("launcher"))
             self._bus.watch_alive(self._on_alive)
+            self.health = HealthMonitor(self._bus, on_change=self._on_health)
+            # Supervision must not wait behind ordinary jobs on a loaded machine: the watchdog and
+            # Zenoh's receive threads get SCHED_FIFO (where permitted) below every control loop.
+            promote_other_threads(SUPERVISOR_PRIORITY)
 
     def _wait_ready(self, mp: ManagedProcess) -> bool:
         deadline = time.monotonic() + mp.spec.start_timeout_s
@@ -225,7 +268,11 @@ class Launcher:
                 mp.signal(signal.SIGKILL)
                 codes[mp.spec.name] = mp.proc.wait(5)  # type: ignore[union-attr]
             mp.close_log()
+        if self.health is not None:
+            self.health.close()
+            self.health = None
         if self._bus is not None:
+            self._events = None
             self._bus.close()
             self._bus = None
         return codes

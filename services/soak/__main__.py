@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import json
 import os
+import signal
 import sys
 import threading
 import time
@@ -46,6 +47,7 @@ class SoakResult:
     goals_sent: int
     falls: int
     mcap_files: list[str]
+    stalls: dict[str, int] = dataclasses.field(default_factory=dict)  # heartbeat-watchdog reports
 
 
 def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quiet: bool = False) -> SoakResult:
@@ -78,7 +80,7 @@ def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quie
     next_goal = t0 + goal_every_s
     goals_sent = 0
     try:
-        while time.monotonic() < end:
+        while time.monotonic() < end and not _interrupted.is_set():
             launcher.poll()
             now = time.monotonic()
             if now >= next_goal:
@@ -90,13 +92,23 @@ def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quie
                 with lock:
                     rss = ", ".join(f"{k} {v.rss_mb:.0f}" for k, v in sorted(last_diag.items()))
                 print(f"[soak] {(now - t0) / 60:5.1f} / {minutes:.1f} min  RSS MB: {rss}", flush=True)
-            time.sleep(1.0)
+            _interrupted.wait(1.0)
     finally:
+        stalls = dict(launcher.health.stalls) if launcher.health is not None else {}
         launcher.stop()  # services publish a final diagnostics with their sent counters as they stop
         time.sleep(0.5)
         bus.close()
-    extra = {topics.GOAL.key: goal_pub.sent}
-    return _account(out, last_diag, timeline, time.monotonic() - t0, goals_sent, len(falls), extra)
+    extra = {topics.GOAL.key: goal_pub.sent, topics.events("launcher").key: launcher.events_sent}
+    return _account(out, last_diag, timeline, time.monotonic() - t0, goals_sent, len(falls), extra, stalls)
+
+
+_interrupted = threading.Event()
+
+
+def _interrupt(*_: object) -> None:
+    # SIGINT/SIGTERM end the soak early but still stop the stack in order and print the table
+    # (a background job has SIGINT ignored, so SIGTERM matters too)
+    _interrupted.set()
 
 
 def _recorded_counts(out: Path) -> tuple[Counter, list[str]]:
@@ -108,7 +120,7 @@ def _recorded_counts(out: Path) -> tuple[Counter, list[str]]:
     return counts, files
 
 
-def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent) -> SoakResult:
+def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, stalls) -> SoakResult:
     recorded, files = _recorded_counts(out)
     ns = next((t.split("/")[0] for t in recorded), "")
     sent: Counter = Counter()
@@ -149,7 +161,7 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent) -
         end_mb = float(np.median(last))
         rss[svc] = {"after_warmup_mb": base, "end_mb": end_mb, "growth_pct": 100.0 * (end_mb / base - 1.0)}
     _plot(out / "soak.png", timeline)
-    res = SoakResult(seconds, rows, lost_total, rss, goals_sent, falls, files)
+    res = SoakResult(seconds, rows, lost_total, rss, goals_sent, falls, files, stalls)
     (out / "soak.json").write_text(json.dumps(dataclasses.asdict(res), indent=2, default=float))
     return res
 
@@ -181,6 +193,8 @@ def print_report(res: SoakResult) -> None:
     for r in res.topics:
         print(f"{r['service']:12s} {r['topic']:22s} {r['published']:10d} {r['recorded']:10d} {r['lost']:6d}")
     print(f"lost in total: {res.lost_total}")
+    stalls = ", ".join(f"{k} {v}" for k, v in sorted(res.stalls.items())) or "none"
+    print(f"stalls reported by the heartbeat watchdog: {stalls}")
     for svc, r in sorted(res.rss.items()):
         warm, end, growth = r["after_warmup_mb"], r["end_mb"], r["growth_pct"]
         print(f"RSS {svc:9s} {warm:7.1f} MB after warm-up -> {end:7.1f} MB ({growth:+.1f} %)")
@@ -194,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     out = args.out or Path("logs") / f"soak-{time.strftime('%Y%m%d-%H%M%S')}"
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
     res = run_soak(args.minutes, args.goal_every, out, args.scenario)
     print_report(res)
     print(f"plot: {out / 'soak.png'}")

@@ -15,7 +15,7 @@ from shared.msgs.crowd_pb2 import CrowdState
 from shared.msgs.header_pb2 import Header
 from shared.msgs.plan_pb2 import Goal, Path, PathSample, StepCommand, StepMode
 from shared.msgs.robot_pb2 import BasePose, Foot, GaitMode, GaitStatus, JointCommand, RobotState
-from shared.msgs.system_pb2 import Clock, Counter, Diagnostics, Event, EventType, Latency, LoopStats
+from shared.msgs.system_pb2 import Clock, Counter, Diagnostics, Event, EventType, Heartbeat, Latency, LoopStats
 
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.DESCRIPTOR.full_name: cls
@@ -30,6 +30,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         StepCommand,
         Diagnostics,
         Event,
+        Heartbeat,
         Clock,
         SceneUpdate,
         FrameTransforms,
@@ -62,6 +63,7 @@ __all__ = [
     "GaitStatus",
     "Goal",
     "Header",
+    "Heartbeat",
     "JointCommand",
     "Latency",
     "LoopStats",

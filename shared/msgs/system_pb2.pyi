@@ -119,6 +119,18 @@ class Event(_message.Message):
     subject_id: int
     def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., type: _Optional[_Union[EventType, str]] = ..., text: _Optional[str] = ..., value: _Optional[float] = ..., subject_id: _Optional[int] = ...) -> None: ...
 
+class Heartbeat(_message.Message):
+    __slots__ = ("header", "service", "loop_cycles", "period_s")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    SERVICE_FIELD_NUMBER: _ClassVar[int]
+    LOOP_CYCLES_FIELD_NUMBER: _ClassVar[int]
+    PERIOD_S_FIELD_NUMBER: _ClassVar[int]
+    header: _header_pb2.Header
+    service: str
+    loop_cycles: int
+    period_s: float
+    def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., service: _Optional[str] = ..., loop_cycles: _Optional[int] = ..., period_s: _Optional[float] = ...) -> None: ...
+
 class Clock(_message.Message):
     __slots__ = ("header", "sim_time_s", "rate")
     HEADER_FIELD_NUMBER: _ClassVar[int]

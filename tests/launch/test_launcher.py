@@ -12,7 +12,9 @@ import pytest
 
 from services.launch.launcher import Launcher
 from services.launch.spec import load_launch
+from shared import topics
 from shared.config import ConfigError
+from shared.transport import Bus
 
 WORKER = textwrap.dedent(
     """
@@ -93,6 +95,43 @@ max_restarts = 1
         line = [ln for ln in log.splitlines() if ln.startswith("bye from")][-1]
         bye[name] = int(line.split()[-1])
     assert bye["second"] < bye["first"]
+
+
+def test_sigstopped_service_is_reported_stalled_then_resumed(tmp_path, worker_module, router_endpoint, namespace):
+    """SIGSTOP keeps the Zenoh session open (liveliness stays), but the heartbeats stop: the
+    launcher publishes ``stalled:<name>`` and, after SIGCONT, ``resumed:<name>``."""
+    path = write_launch(
+        tmp_path,
+        f'[launch]\nname = "s"\n[[service]]\nname = "w"\nmodule = "{worker_module}"\nargs = ["w"]\n',
+    )
+    events: list[tuple[float, str]] = []
+    watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
+    watcher.subscribe(topics.events("launcher"), lambda e: events.append((time.monotonic(), e.text)))
+    launcher = Launcher(load_launch(path), tmp_path / "logs", namespace=namespace, quiet=True)
+    try:
+        launcher.start()
+        time.sleep(0.5)
+        pid = launcher.process("w").pid
+        t_stop = time.monotonic()
+        os.killpg(pid, signal.SIGSTOP)
+        try:
+            end = time.monotonic() + 5
+            while time.monotonic() < end and not any(t == "stalled:w" for _, t in events):
+                time.sleep(0.005)
+        finally:
+            os.killpg(pid, signal.SIGCONT)
+        end = time.monotonic() + 5
+        while time.monotonic() < end and not any(t == "resumed:w" for _, t in events):
+            time.sleep(0.01)
+        texts = [t for _, t in events]
+        assert "stalled:w" in texts and "resumed:w" in texts
+        assert texts.index("stalled:w") < texts.index("resumed:w")
+        assert "lost:w" not in texts  # the session stayed open: only the heartbeat saw it
+        assert next(t for t, x in events if x == "stalled:w") > t_stop
+        assert launcher.alive.get("w")
+    finally:
+        launcher.stop()
+        watcher.close()
 
 
 def test_service_that_dies_at_start_is_reported(tmp_path, router_endpoint, namespace):

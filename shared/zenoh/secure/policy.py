@@ -41,7 +41,7 @@ class Identity:
         return f"{self.token_ns}/{kind}/{self.name}"
 
     def put_keys(self) -> tuple[str, ...]:
-        return (*self.publishes, self.own("diag"), self.own("events"))
+        return (*self.publishes, self.own("diag"), self.own("events"), self.own("health"))
 
 
 def _ns(*relative: str) -> tuple[str, ...]:
@@ -54,6 +54,7 @@ IDENTITIES: tuple[Identity, ...] = (
     Identity("mpc", _ns("plan/step"), _ns("crowd/state", "gait/status", "plan/goal", "plan/path")),
     Identity("planner", _ns("plan/path"), _ns("crowd/state", "plan/goal", "state/pose")),
     Identity("goal", _ns("plan/goal"), _ns("plan/goal")),
+    Identity("viz", _ns("viz/plan"), _ns("plan/path", "plan/step", "gait/status")),
     Identity("recorder", (), (f"{NS}/**", f"{REPLAY}/**")),
     # The replay lives in its sandbox: everything under {replay}/**, nothing under {ns}.
     Identity(
@@ -63,7 +64,8 @@ IDENTITIES: tuple[Identity, ...] = (
         (f"{REPLAY}/alive/*",),
         token_ns=REPLAY,
     ),
-    Identity("launcher", (), (), _ns("alive/*")),
+    # the launcher supervises: liveliness tokens and heartbeats of every service
+    Identity("launcher", (), _ns("health/*"), _ns("alive/*")),
     Identity("monitor", (), (f"{NS}/**", f"{REPLAY}/**"), (f"{NS}/alive/*", f"{REPLAY}/alive/*")),
 )
 

@@ -1,0 +1,120 @@
+"""Heartbeats and the stall watchdog (supervision faster than Zenoh liveliness).
+
+A liveliness token disappears only when a session closes: a process that is
+SIGSTOPped, hung or starved keeps its socket open, so Zenoh notices it only after
+the session lease (10 s). Every service therefore sends a ``Heartbeat`` on
+``health/<name>`` every ``HEARTBEAT_PERIOD_S`` from its own thread (Service base),
+and only while its fixed-rate loop makes progress. ``HealthMonitor`` reports a
+service stalled when none arrived for ``STALL_TIMEOUT_S`` and healthy again when
+they resume: with a 20 ms period and a 75 ms timeout a stop is reported 75-100 ms
+after it happened (ROS 2's liveliness QoS with a lease duration is the analogue).
+
+A monitor is passive (``stale(name)`` computes from the last arrival, for a control
+loop that asks) unless ``on_change`` is given: then a checker thread calls it on
+every transition.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+from shared import msgs, topics
+from shared.transport import Bus
+
+HEARTBEAT_PERIOD_S = 0.02
+STALL_TIMEOUT_S = 0.075
+CHECK_PERIOD_S = 0.005
+
+
+class HealthMonitor:
+    """Last heartbeat arrival per service; stall/resume transitions.
+
+    ``on_change(name, healthy, silence_s)``: called from the checker thread when a
+    service's first heartbeat arrives (healthy), when it goes silent for longer than
+    ``timeout_s`` (stalled; ``silence_s`` = time since its last heartbeat) and when
+    heartbeats resume (healthy).
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        *,
+        timeout_s: float = STALL_TIMEOUT_S,
+        on_change: Callable[[str, bool, float], None] | None = None,
+        services: tuple[str, ...] = (),
+    ) -> None:
+        if timeout_s <= 0:
+            raise ValueError(f"HealthMonitor timeout_s must be > 0, got {timeout_s}")
+        self.timeout_ns = int(timeout_s * 1e9)
+        self._watched = frozenset(services)
+        self._last_ns: dict[str, int] = {}
+        self._healthy: dict[str, bool] = {}
+        self.stalls: dict[str, int] = {}  # stall transitions per service
+        self._on_change = on_change
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        for name in services or ("*",):
+            bus.subscribe(topics.heartbeat(name), self._on_heartbeat)
+        self._thread: threading.Thread | None = None
+        if on_change is not None:
+            self._thread = threading.Thread(target=self._check_loop, name="health-monitor", daemon=True)
+            self._thread.start()
+
+    def _on_heartbeat(self, hb: msgs.Heartbeat) -> bool:
+        if not hb.service or (self._watched and hb.service not in self._watched):
+            return False  # counted as a drop by the subscriber
+        self._last_ns[hb.service] = time.monotonic_ns()
+        return True
+
+    # -- queries (any thread) ---------------------------------------------------
+    def seen(self, name: str) -> bool:
+        return name in self._last_ns
+
+    def silence_s(self, name: str, now_ns: int | None = None) -> float:
+        """Seconds since the last heartbeat of ``name`` (inf if never seen)."""
+        last = self._last_ns.get(name)
+        if last is None:
+            return float("inf")
+        return ((now_ns if now_ns is not None else time.monotonic_ns()) - last) * 1e-9
+
+    def stale(self, name: str, now_ns: int | None = None) -> bool:
+        """True if ``name`` was seen and has been silent for longer than the timeout."""
+        last = self._last_ns.get(name)
+        if last is None:
+            return False
+        return (now_ns if now_ns is not None else time.monotonic_ns()) - last > self.timeout_ns
+
+    def healthy(self) -> dict[str, bool]:
+        with self._lock:
+            return dict(self._healthy)
+
+    # -- transitions (checker thread) ---------------------------------------------
+    def check(self, now_ns: int | None = None) -> list[tuple[str, bool, float]]:
+        """Transitions since the last check: (name, healthy, silence_s)."""
+        now = now_ns if now_ns is not None else time.monotonic_ns()
+        changes = []
+        with self._lock:
+            for name, last in list(self._last_ns.items()):
+                ok = now - last <= self.timeout_ns
+                if self._healthy.get(name) != ok:
+                    self._healthy[name] = ok
+                    if not ok:
+                        self.stalls[name] = self.stalls.get(name, 0) + 1
+                    changes.append((name, ok, (now - last) * 1e-9))
+        return changes
+
+    def _check_loop(self) -> None:
+        assert self._on_change is not None
+        while not self._stop.wait(CHECK_PERIOD_S):
+            for name, ok, silence in self.check():
+                try:
+                    self._on_change(name, ok, silence)
+                except Exception:  # noqa: BLE001 - a reporting callback must not end supervision
+                    pass
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)

@@ -1,0 +1,125 @@
+"""Heartbeats and the stall watchdog over a real Zenoh session."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from shared import msgs, topics
+from shared.health import STALL_TIMEOUT_S, HealthMonitor
+from shared.service import Service
+from shared.transport import Bus
+from tests.conftest import running
+
+
+class Ticker(Service):
+    """A 50 Hz service whose loop can be made to hang for a while."""
+
+    name = "ticker"
+
+    def __init__(self, bus: Bus) -> None:
+        super().__init__(bus, 50.0)
+        self.hang_at: int | None = None
+        self.hang_s = 0.0
+
+    def step(self, tick: int, t_s: float) -> None:
+        if tick == self.hang_at:
+            time.sleep(self.hang_s)
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.changes: list[tuple[float, str, bool, float]] = []
+        self.lock = threading.Lock()
+
+    def __call__(self, name: str, healthy: bool, silence_s: float) -> None:
+        with self.lock:
+            self.changes.append((time.monotonic(), name, healthy, silence_s))
+
+    def wait_for(self, healthy: bool, timeout_s: float = 5.0) -> tuple[float, str, bool, float] | None:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            with self.lock:
+                hit = [c for c in self.changes if c[2] is healthy]
+            if hit:
+                return hit[-1]
+            time.sleep(0.005)
+        return None
+
+
+def test_stopped_service_is_reported_stalled(router_endpoint, namespace):
+    seen = Recorder()
+    watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
+    monitor = HealthMonitor(watcher, on_change=seen)
+    svc = Ticker(Bus("ticker", namespace=namespace, router=router_endpoint))
+    try:
+        with running(svc):
+            first = seen.wait_for(True)
+            assert first is not None and first[1] == "ticker"
+            assert not monitor.stale("ticker")
+            time.sleep(0.3)
+            t_stop = time.monotonic()
+        stalled = seen.wait_for(False)
+        assert stalled is not None and stalled[1] == "ticker"
+        # reported once the silence exceeded the timeout, not before
+        assert stalled[3] > STALL_TIMEOUT_S
+        assert stalled[0] > t_stop
+        assert monitor.stale("ticker") and monitor.stalls["ticker"] == 1
+        assert not monitor.stale("never-seen") and not monitor.seen("never-seen")
+    finally:
+        monitor.close()
+        watcher.close()
+
+
+def test_hung_loop_withholds_heartbeats_and_resumes(router_endpoint, namespace):
+    seen = Recorder()
+    watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
+    monitor = HealthMonitor(watcher, on_change=seen)
+    svc = Ticker(Bus("ticker", namespace=namespace, router=router_endpoint))
+    svc.hang_at, svc.hang_s = 25, 0.5  # the process stays up; only its loop is stuck
+    try:
+        with running(svc):
+            assert seen.wait_for(True) is not None
+            assert seen.wait_for(False, timeout_s=5.0) is not None
+            end = time.monotonic() + 5.0
+            while time.monotonic() < end and len(seen.changes) < 3:
+                time.sleep(0.01)
+            kinds = [c[2] for c in seen.changes]
+            assert kinds[:3] == [True, False, True]  # healthy, stalled while hung, healthy again
+            assert svc.counters.get("heartbeat_withheld") > 0
+            assert not monitor.stale("ticker")
+    finally:
+        monitor.close()
+        watcher.close()
+
+
+def test_heartbeat_carries_progress_and_foreign_names_are_dropped(router_endpoint, namespace):
+    watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
+    monitor = HealthMonitor(watcher, services=("ticker",))
+    beats: list[msgs.Heartbeat] = []
+    watcher.subscribe(topics.heartbeat("ticker"), beats.append)
+    intruder = Bus("intruder", namespace=namespace, router=router_endpoint)
+    # a heartbeat that claims to be another service on the watched key is rejected and counted
+    fake = intruder.publisher(topics.heartbeat("ticker"))
+    svc = Ticker(Bus("ticker", namespace=namespace, router=router_endpoint))
+    try:
+        with running(svc):
+            time.sleep(0.5)
+            fake.publish(msgs.Heartbeat(service="someone-else"))
+            time.sleep(0.2)
+        assert len(beats) >= 10
+        cycles = [b.loop_cycles for b in beats if b.service == "ticker"]
+        assert cycles == sorted(cycles) and cycles[-1] > cycles[0]
+        assert watcher.counters.get(f"{watcher.key('health/ticker')}:rejected") == 1
+        assert monitor.seen("ticker")
+    finally:
+        monitor.close()
+        intruder.close()
+        watcher.close()
+
+
+def test_bad_timeout_is_an_error(router_endpoint, namespace):
+    with Bus("watcher", namespace=namespace, router=router_endpoint) as bus, pytest.raises(ValueError, match="timeout"):
+        HealthMonitor(bus, timeout_s=0.0)
