@@ -22,6 +22,9 @@ class RecorderConfig:
     max_file_mb: float = 0.0  # rotate when the file reaches this size (0: never)
     max_file_duration_s: float = 0.0  # rotate after this long (0: never)
     max_backlog: int = 500_000  # queued messages beyond this are dropped (bounds memory, ~200 MB at 400 B)
+    # key prefixes (below the namespace) not recorded: heartbeats are best-effort supervision
+    # chatter (DROP under congestion); what they reveal is recorded as events/launcher
+    exclude: tuple[str, ...] = ("health/",)
 
     def validate(self) -> None:
         if self.compression not in COMPRESSIONS:
@@ -36,5 +39,8 @@ class RecorderConfig:
                 raise ValueError(f"{name} must be >= 0 (0 disables), got {v}")
         if self.max_backlog < 1:
             raise ValueError(f"max_backlog must be >= 1, got {self.max_backlog}")
+        for prefix in self.exclude:
+            if not prefix or prefix.startswith("/"):
+                raise ValueError(f"exclude entries must be relative key prefixes, got {prefix!r}")
         if not self.key_expr or self.key_expr.startswith("/"):
             raise ValueError(f"key_expr must be a relative key expression, got {self.key_expr!r}")

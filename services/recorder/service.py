@@ -1,6 +1,7 @@
 """Recorder service: every key under ``<ns>/<key_expr>`` into MCAP, in its own process.
 
-    subscribes  <ns>/**  (raw samples: payload bytes + encoding, never decoded)
+    subscribes  <ns>/**  (raw samples: payload bytes + encoding, never decoded), except the
+                key prefixes in ``exclude`` (heartbeats by default; counted as ``excluded``)
     publishes   <ns>/diag/recorder (1 Hz, Service base), liveliness <ns>/alive/recorder
     rate        event driven; the writer thread force-closes the open chunk every flush_period_s
 
@@ -51,6 +52,7 @@ class RecorderService(Service):
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         # Receive-thread counters (only that thread writes them).
         self.received = 0
+        self.excluded = 0  # samples under cfg.exclude, not recorded by configuration
         self.dropped = 0
         self.queue_peak = 0
         self.writer: LogWriter | None = None
@@ -75,10 +77,15 @@ class RecorderService(Service):
         put = self._queue.put
         now = time.monotonic_ns
         max_backlog = self.cfg.max_backlog
+        excluded = tuple(self.bus.key(p) for p in self.cfg.exclude)
         svc = self
 
         def on_sample(sample: zenoh.Sample) -> None:
             recv_ns = now()
+            key = str(sample.key_expr)
+            if excluded and key.startswith(excluded):
+                svc.excluded += 1
+                return
             n = svc.received + 1
             svc.received = n
             w = svc.writer
@@ -86,7 +93,7 @@ class RecorderService(Service):
             if backlog > max_backlog:
                 svc.dropped += 1
                 return
-            put((str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding), recv_ns))
+            put((key, sample.payload.to_bytes(), str(sample.encoding), recv_ns))
 
         return on_sample
 
@@ -180,6 +187,7 @@ class RecorderService(Service):
             "received": self.received,
             "written": written,
             "dropped": self.dropped,
+            "excluded": self.excluded,
             "backlog": backlog,
             "backlog_peak": self.queue_peak,
             **{k: v for k, v in wc.items() if k != "written"},

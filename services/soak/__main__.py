@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 from services.demo.episode import EpisodeSpec, build_launch, free_port  # noqa: E402
 from services.goal.__main__ import new_goal_id  # noqa: E402
 from services.launch.launcher import Launcher  # noqa: E402
+from services.recorder.config import RecorderConfig  # noqa: E402
 from services.sim.scenario import load_scenario  # noqa: E402
 from shared import msgs, topics  # noqa: E402
 from shared.mcap_io import McapFile  # noqa: E402
@@ -43,7 +44,7 @@ class SoakResult:
     seconds: float
     topics: list[dict]
     lost_total: int
-    rss: dict[str, dict]
+    rss: dict[str, dict]  # per process: RSS and loop p99s after warm-up vs at the end
     goals_sent: int
     falls: int
     mcap_files: list[str]
@@ -137,7 +138,10 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, s
         publishers[rel].add("soak")
     rows = []
     lost_total = 0
+    not_recorded = RecorderConfig().exclude  # the stack's recorder runs with its defaults
     for rel in sorted(sent):
+        if rel.startswith(not_recorded):
+            continue
         got = recorded.get(f"{ns}/{rel}", 0)
         lost = max(0, sent[rel] - got)
         lost_total += lost
@@ -160,6 +164,12 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, s
         base = float(np.median(warm)) if len(warm) else float(a[0, 1])
         end_mb = float(np.median(last))
         rss[svc] = {"after_warmup_mb": base, "end_mb": end_mb, "growth_pct": 100.0 * (end_mb / base - 1.0)}
+        # loop statistics after warm-up vs at the end (median of the 1 Hz window p99s): flat = no degradation
+        for col, name in ((2, "runtime_p99_us"), (3, "period_p99_us")):
+            w = a[len(a) // 10 : len(a) // 5, col]
+            e = a[-max(1, len(a) // 10) :, col]
+            rss[svc][f"{name}_after_warmup"] = float(np.median(w)) if len(w) else float(a[0, col])
+            rss[svc][f"{name}_end"] = float(np.median(e))
     _plot(out / "soak.png", timeline)
     res = SoakResult(seconds, rows, lost_total, rss, goals_sent, falls, files, stalls)
     (out / "soak.json").write_text(json.dumps(dataclasses.asdict(res), indent=2, default=float))
@@ -197,7 +207,11 @@ def print_report(res: SoakResult) -> None:
     print(f"stalls reported by the heartbeat watchdog: {stalls}")
     for svc, r in sorted(res.rss.items()):
         warm, end, growth = r["after_warmup_mb"], r["end_mb"], r["growth_pct"]
-        print(f"RSS {svc:9s} {warm:7.1f} MB after warm-up -> {end:7.1f} MB ({growth:+.1f} %)")
+        print(
+            f"RSS {svc:9s} {warm:7.1f} MB after warm-up -> {end:7.1f} MB ({growth:+.1f} %); loop p99 runtime "
+            f"{r['runtime_p99_us_after_warmup']:.0f} -> {r['runtime_p99_us_end']:.0f} us, period "
+            f"{r['period_p99_us_after_warmup']:.0f} -> {r['period_p99_us_end']:.0f} us"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -43,6 +43,8 @@ def test_records_everything_and_counts_bad_payloads(router_endpoint: str, namesp
         bus.raw_publisher(bus.key("vendor/blob"), "vendor.Unknown", QoS.TELEMETRY).put(b"\x08\x01\x10\x02")
         bus.session.put(bus.key("log/text"), "hello", encoding="text/plain")
         bus.session.put(bus.key("raw/empty"), b"")
+        # heartbeats are excluded by configuration (counted, not recorded)
+        bus.publisher(topics.heartbeat("test")).publish(msgs.Heartbeat(service="test"))
         time.sleep(0.5)
     finally:
         out, err = stop(rec)
@@ -65,10 +67,12 @@ def test_records_everything_and_counts_bad_payloads(router_endpoint: str, namesp
     assert by_topic["log/text"][0].data == b"hello" and by_topic["log/text"][0].zenoh_encoding == "text/plain"
     assert by_topic["raw/empty"][0].data == b""
     assert "diag/recorder" in by_topic  # it records its own diagnostics like everyone else's
+    assert not any(t.startswith("health/") for t in by_topic)
     with McapFile(path) as f:
         counts = {k: int(v) for k, v in f.metadata()["digitnav.recorder"].items()}
     assert counts["received"] == counts["written"] == len(got)
     assert counts["dropped"] == 0
+    assert counts["excluded"] >= 2  # the test's heartbeat and the recorder's own
     assert counts["bad_header"] == 2 and counts["unknown_schema"] == 1 and counts["non_protobuf"] == 2
     # header stamps became publish_time, receive time became log_time
     m = by_topic["state/robot"][0]

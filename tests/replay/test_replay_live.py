@@ -62,7 +62,8 @@ def test_replay_into_remapped_namespace_reproduces_the_sequence(
         with lock:
             if key.endswith("/clock"):
                 clocks.append(msgs.Clock.FromString(sample.payload.to_bytes()))
-            elif not key.startswith(f"{target}/diag/") and not key.startswith(f"{target}/events/"):
+            # everything but the replay's own diagnostics, events and heartbeats
+            elif not key.startswith(tuple(f"{target}/{k}/" for k in ("diag", "events", "health"))):
                 got.append((key, str(sample.encoding), sample.payload.to_bytes()))
 
     bus.raw_subscribe(f"{target}/**", on_sample)

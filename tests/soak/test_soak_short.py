@@ -13,18 +13,10 @@ pytestmark = pytest.mark.slow
 def test_two_minute_soak_loses_nothing(tmp_path):
     res = run_soak(2.0, 30.0, tmp_path / "soak", "standing_group", quiet=True)
     by_topic = {r["topic"]: r for r in res.topics}
-    for rel in (
-        "state/robot",
-        "cmd/joint",
-        "gait/status",
-        "plan/step",
-        "plan/path",
-        "crowd/state",
-        "diag/sim",
-        "health/wbc",
-    ):
+    for rel in ("state/robot", "cmd/joint", "gait/status", "plan/step", "plan/path", "crowd/state", "diag/sim"):
         assert by_topic[rel]["published"] > 0, rel
     assert res.lost_total == 0, [r for r in res.topics if r["lost"]]
+    assert not any(r["topic"].startswith("health/") for r in res.topics)  # not recorded by configuration
     assert res.goals_sent >= 3
     for svc in ("sim", "wbc", "mpc", "planner", "recorder"):
         assert svc in res.rss
