@@ -10,7 +10,9 @@ status), never on Zenoh's receive thread.
 
 Failure behaviour: no fresh path -> walk toward the goal with the barrier on
 (MpcCore goal_fallback); goal reached -> STOP; no gait status for
-``gait_timeout_s`` -> nothing is published (the WBC then walks in place and stands).
+``gait_timeout_s`` -> nothing is published (the WBC then walks in place and stands);
+simulation time going backwards (a restarted sim) -> the plan state is reset and the goal
+taken again.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from shared.transport import Bus
 
 DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
 GAIT_TIMEOUT_S = 0.5
+SIM_RESTART_BACKSTEP_S = 0.5  # sim time this far behind the last gait status: a new world
 
 _MODE = {
     StepMode.TRACK_PATH: msgs.StepMode.STEP_TRACK_PATH,
@@ -81,6 +84,7 @@ class MpcService(Service):
         self._goal_key: tuple[int, float, float] | None = None
         self._path_hdr: msgs.Header | None = None
         self._step_msg = msgs.StepCommand()
+        self._last_sim_t = -math.inf
 
     def configure(self) -> None:
         self.gait = self.bus.latest(topics.GAIT, validate=self._wake_on_gait)
@@ -121,6 +125,12 @@ class MpcService(Service):
         state = step_state_from_gait(g)
         if state is None:
             return None
+        if state.time_s < self._last_sim_t - SIM_RESTART_BACKSTEP_S:
+            self.core.reset()
+            self._goal_key = None  # set the (latched) goal again
+            self._path_hdr = None
+            self.counters.inc("sim_restarts")
+        self._last_sim_t = state.time_s
         self._sync_goal()
         if self.core.goal is None:
             self.counters.inc("no_goal")

@@ -85,10 +85,7 @@ class WalkingController:
         cfg = self.config
         self.dyn = RobotDynamics()
         self.qp = WholeBodyQP(cfg.qp, self.dyn)
-        self.gait = GaitScheduler(cfg.gait)
         self.alip = AlipPlanner(cfg.alip, self.dyn.mass, cfg.gait.step_time_s, cfg.gait.step_width_m)
-        self.speed_loop = StepSpeedIntegrator(cfg.speed_loop.gain, cfg.speed_loop.clamp_mps, cfg.speed_loop.enabled)
-        self.swing = SwingTrajectory(cfg.swing)
         nj = rm.NUM_JOINTS
         self.q_nominal = np.asarray(rm.STAND_JOINT_Q, dtype=float)
         self.tau_max = np.asarray(rm.TORQUE_LIMITS_NM, dtype=float)
@@ -104,13 +101,25 @@ class WalkingController:
             swing_acc=np.zeros(6),
             posture_qdd=np.zeros(nj),
         )
-        self.status = GaitStatus()
-        self.last_step = StepRecord()
         self._R_des = np.eye(3)
         self._R_yaw = np.eye(3)
         self._tmp3 = np.zeros(3)
         self._target_xy = np.zeros(2)
         self._com_at_step_start = np.zeros(3)
+        self.reset()
+        self._configured = True
+
+    def reset(self) -> None:
+        """Forget the gait: the next ``step()`` starts standing from whatever state it is given
+        (a restarted simulation). The model and the buffers are kept; only small gait objects are new."""
+        cfg = self.config
+        self.gait = GaitScheduler(cfg.gait)
+        self.speed_loop = StepSpeedIntegrator(cfg.speed_loop.gain, cfg.speed_loop.clamp_mps, cfg.speed_loop.enabled)
+        self.swing = SwingTrajectory(cfg.swing)
+        self.status = GaitStatus()
+        self.last_step = StepRecord()
+        self.torques[:] = 0.0
+        self._tau_at_switch[:] = 0.0
         self._t_step_start = 0.0
         self._heading_frame = 0.0
         self._swing_yaw_target = 0.0
@@ -122,7 +131,6 @@ class WalkingController:
         self._t = 0.0
         self._started = False
         self.step_retimes = 0
-        self._configured = True
 
     # ------------------------------------------------------------------ commands
     def set_step_command(self, v_sagittal_mps: float, heading_change_rad: float) -> None:

@@ -8,7 +8,8 @@ Rate: input-driven; the controller runs inline on Zenoh's receive thread (no han
 
 Failure behaviour (ARCHITECTURE.md): no fresh state -> no command (the sim's damping takes over);
 no step command (or a STOP, or one older than ``step_command_timeout_s``) -> the controller
-walks in place, then stands.
+walks in place, then stands. A robot state whose tick goes backwards comes from a restarted
+sim (a new world): the controller resets its gait and starts standing from that state.
 
 Step command semantics (MPC -> controller):
 - ``for_step_index`` k: the command is consumed at the start of step k (the controller applies its
@@ -115,6 +116,7 @@ class WbcService(Service):
         self._step_cmd: msgs.StepCommand | None = None
         self._step_cmd_arrival_ns = 0
         self._step_cmd_forwarded_seq = 0
+        self._last_tick = -1
         self.cmd_pub = self.bus.publisher(topics.JOINT_COMMAND)
         self.gait_pub = self.bus.publisher(topics.GAIT)
         self.bus.subscribe(topics.STEP_COMMAND, self._on_step_command)
@@ -144,6 +146,9 @@ class WbcService(Service):
             self.counters.inc("state_bad_shape")
             return False
         missed = self.stats.gap_missed(t0)
+        if state.tick < self._last_tick:
+            self._on_sim_restart()
+        self._last_tick = state.tick
         self._q[:] = state.joint_position_rad
         self._dq[:] = state.joint_velocity_radps
         self._pos[:] = state.gt_base_position_m
@@ -165,6 +170,14 @@ class WbcService(Service):
         self.stats.record(t0, t1, missed=missed)
         self._maybe_publish_gait(t1, t_s, state, (t1 - t0) / 1e3)
         return True
+
+    def _on_sim_restart(self) -> None:
+        # the old gait (phase, stance foot, pending command) belongs to a world that is gone
+        self.controller.reset()
+        self._step_cmd = None
+        self._last_gait_t = -math.inf
+        self._last_step_count = -1
+        self.counters.inc("sim_restarts")
 
     def _forward_step_command(self, now_ns: int) -> None:
         cmd = self._step_cmd

@@ -110,3 +110,28 @@ def test_lockstep_runs_are_deterministic():
     assert_not_fallen(a)
     assert np.array_equal(a.com, b.com)
     assert [s.landed_xy for s in a.steps] == [s.landed_xy for s in b.steps]
+
+
+def test_reset_mid_walk_then_stands_in_a_new_world():
+    """A restarted sim is a new world: after reset() the controller starts standing from it."""
+    from services.wbc.controller import WalkingController
+    from services.wbc.lockstep import LockstepSim, walking_tick
+    from tests.wbc.helpers import assert_standing
+
+    ctrl = WalkingController(CFG)
+    ctrl.configure()
+    sim = LockstepSim()
+    n = int(3.0 / sim.control_dt)
+    for i in range(n):
+        if i % 400 == 0:
+            ctrl.set_step_command(0.4, 0.0)
+        sim.step(walking_tick(ctrl, sim))
+        assert_standing(sim)
+    assert ctrl.status.mode == 1 and ctrl.status.step_count >= 5  # mid-walk
+    sim = LockstepSim()  # the world restarts: robot back at the origin, standing, t = 0
+    ctrl.reset()
+    for _ in range(int(3.0 / sim.control_dt)):
+        sim.step(walking_tick(ctrl, sim))
+        assert_standing(sim)
+    assert ctrl.status.mode == 0 and ctrl.status.step_count == 0
+    assert np.linalg.norm(sim.com()[:2]) < 0.05
