@@ -30,7 +30,7 @@ import numpy as np
 
 from services.launch.launcher import Launcher
 from services.launch.spec import LaunchSpec, load_launch
-from services.sim.scenario import load_scenario  # TODO(move to shared/): scenario files are shared data
+from services.sim.scenario import RobotSpec, load_scenario  # TODO(move to shared/): scenario files are shared data
 from shared import msgs, topics
 from shared.limits import load_limits
 from shared.transport import ENV_ROUTER, Bus
@@ -51,10 +51,30 @@ class EpisodeSpec:
     linger_s: float = 1.0  # keep running this long after the goal (sim seconds)
     dataset: str = ""  # ETH/UCY scene file: pedestrians replayed from it
     dataset_start_s: float = 0.0
+    dataset_exclude_ids: tuple[int, ...] = ()  # left out of the replay (the person the robot replaces)
+    # robot start pose / goal instead of the scenario's (None: the scenario's), e.g. an ETH/UCY substitution
+    robot_start_m: tuple[float, float] | None = None
+    robot_start_yaw_rad: float | None = None
+    robot_goal_m: tuple[float, float] | None = None
     seed: int = 0
     record: bool = True
     namespace: str = ""
     wall_timeout_s: float = 300.0
+    # Lockstep: start sim and wbc after everything else, so sim time 0 finds the planner loaded
+    # and the goal published. Otherwise the crowd moves for the seconds (wall-clock dependent)
+    # the planner takes to load while the robot stands; for an ETH/UCY substitution that puts
+    # the replayed people seconds ahead of the robot's start.
+    start_sim_last: bool = False
+
+    def robot(self) -> RobotSpec:
+        """The robot's start pose and goal: the scenario's, with this spec's overrides."""
+        r = load_scenario(self.scenario).robot
+        return dataclasses.replace(
+            r,
+            start_m=r.start_m if self.robot_start_m is None else tuple(self.robot_start_m),
+            start_yaw_rad=r.start_yaw_rad if self.robot_start_yaw_rad is None else self.robot_start_yaw_rad,
+            goal_m=r.goal_m if self.robot_goal_m is None else tuple(self.robot_goal_m),
+        )
 
     def model_path(self) -> Path:
         if self.planner in ("stl", "nostl"):
@@ -116,8 +136,17 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
                     "--set",
                     f"crowd.dataset={spec.dataset}",
                     "--set",
-                    f"crowd.dataset_start_s={spec.dataset_start_s}",
+                    f"crowd.dataset_start_s={float(spec.dataset_start_s)!r}",
                 ]
+                if spec.dataset_exclude_ids:
+                    ids = ", ".join(str(int(i)) for i in spec.dataset_exclude_ids)
+                    args += ["--set", f"crowd.dataset_exclude_ids=[{ids}]"]
+            if spec.robot_start_m is not None:
+                args += ["--set", f"robot.start_m=[{float(spec.robot_start_m[0])!r}, {float(spec.robot_start_m[1])!r}]"]
+            if spec.robot_start_yaw_rad is not None:
+                args += ["--set", f"robot.start_yaw_rad={float(spec.robot_start_yaw_rad)!r}"]
+            if spec.robot_goal_m is not None:
+                args += ["--set", f"robot.goal_m=[{float(spec.robot_goal_m[0])!r}, {float(spec.robot_goal_m[1])!r}]"]
             args += ["--set", f"max_sim_time_s={spec.time_limit_s + spec.linger_s + 5.0}"]
             if spec.mode == "lockstep":
                 # wait longer than the default 0.5 s (wall) for the controller before free-running:
@@ -135,6 +164,9 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
         elif s.name == "goal":
             args = ["serve", "--x", str(goal[0]), "--y", str(goal[1]), "--tolerance", str(tol)]
         services.append(dataclasses.replace(s, args=args))
+    if spec.start_sim_last and spec.mode == "lockstep":
+        last = ("sim", "wbc")
+        services = [s for s in services if s.name not in last] + [s for s in services if s.name in last]
     return dataclasses.replace(base, service=services)
 
 
@@ -289,9 +321,9 @@ def run_episode(
 ) -> tuple[EpisodeResult, EpisodeMonitor]:
     """Launch the stack for one episode, wait for the verdict, stop everything."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    scen = load_scenario(spec.scenario)
-    goal = tuple(scen.robot.goal_m)
-    tol = scen.robot.goal_tolerance_m
+    robot = spec.robot()
+    goal = tuple(robot.goal_m)
+    tol = robot.goal_tolerance_m
     port = free_port()
     namespace = spec.namespace or f"ep{os.getpid()}_{port}"
     env = dict(os.environ)
@@ -339,7 +371,7 @@ def run_episode(
         result = EpisodeResult(scenario=spec.scenario, planner=spec.planner, mode=spec.mode, seed=spec.seed)
         monitor = EpisodeMonitor.__new__(EpisodeMonitor)
     else:
-        result = monitor.result(spec, tuple(scen.robot.start_m))
+        result = monitor.result(spec, tuple(robot.start_m))
     result.error = error
     result.wall_time_s = time.monotonic() - wall0
     result.log_dir = str(out_dir)

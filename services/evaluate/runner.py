@@ -14,7 +14,11 @@ from pathlib import Path
 from services.demo.episode import EpisodeSpec, run_episode
 
 
-def run_job(args: tuple[EpisodeSpec, str]) -> dict:
-    spec, out = args
+def run_job(args: tuple[EpisodeSpec, str] | tuple[EpisodeSpec, str, dict]) -> dict:
+    """One episode; an optional third item (e.g. the ETH/UCY substitution) is merged into the row."""
+    spec, out = args[0], args[1]
     result, _ = run_episode(spec, Path(out))
-    return dataclasses.asdict(result)
+    row = dataclasses.asdict(result)
+    if len(args) > 2:
+        row.update(args[2])
+    return row

@@ -7,6 +7,8 @@ replaced by the LIP walker of ``services.mpc.lip_sim`` driven by planner +
 ``MpcCore`` at 10 Hz; every other pedestrian replays its recorded track and
 does not react. The robot starts at the person's position, heading and
 speed (clipped to the limits) and is sent to the person's final destination.
+Which people, and the start / goal, come from ``shared.eth_ucy_substitution``
+(the same choice as the full-body ``python -m services.evaluate --dataset``).
 
 Definitions (per episode):
 
@@ -55,11 +57,11 @@ from services.mpc.core import CrowdInput, MpcCore, PathInput, StepCommandOut
 from services.mpc.lip_sim import LipWalker
 from services.mpc.scenes import STEP_S, Scene, load_test_scenes
 from shared.eth_ucy import SPLITS
+from shared.eth_ucy_substitution import OBS_STEPS, pick_substitutions, substitution
 from shared.limits import LocomotionLimits, load_limits
 
 TICK_S = 0.1  # MPC re-plan period (10 Hz)
 SUBSTEPS = 5  # clearance sampled every TICK_S / SUBSTEPS
-OBS_STEPS = 8  # the planner's 8 observed positions (3.2 s)
 NEIGHBOUR_RADIUS_M = 4.0
 MODELS_DIR = Path(__file__).resolve().parents[1] / "planner" / "models"
 
@@ -127,16 +129,6 @@ class EpisodeResult:
     window_s: tuple[float, float] = (0.0, 0.0)
 
 
-def eligible_tracks(scene: Scene, min_steps: int = 16, min_travel_m: float = 3.0) -> list[int]:
-    """Track indices long enough to observe 8 steps and then walk somewhere."""
-    out = []
-    for i, tr in enumerate(scene.tracks):
-        long_enough = len(tr.t_s) >= max(min_steps, OBS_STEPS + 2)
-        if long_enough and np.linalg.norm(tr.xy_m[-1] - tr.xy_m[OBS_STEPS - 1]) >= min_travel_m:
-            out.append(i)
-    return out
-
-
 def run_episode(
     scene: Scene,
     track_idx: int,
@@ -149,17 +141,18 @@ def run_episode(
     """Substitute track ``track_idx`` by the LIP robot and run to the goal or the time limit."""
     limits, cfg = core.limits, core.config
     track = scene.tracks[track_idx]
-    start = OBS_STEPS - 1
-    t0 = float(track.t_s[start])
-    p0 = track.xy_m[start]
+    sub = substitution(scene.tracks, track_idx)  # start, heading and goal: shared with services.evaluate
+    start = sub.start_index
+    t0 = sub.t0_s
+    p0 = np.asarray(sub.start_xy)
     d0 = track.xy_m[start] - track.xy_m[start - 1]
-    heading0 = math.atan2(d0[1], d0[0])
+    heading0 = sub.start_yaw_rad
     speed0 = min(max(float(np.linalg.norm(d0)) / STEP_S, 0.0), limits.v_sag_max_mps)
-    goal = track.xy_m[-1]
+    goal = np.asarray(sub.goal_xy)
     gt_t = track.t_s[start:] - t0
-    gt_xy = track.xy_m[start:]
-    gt_length = float(np.linalg.norm(np.diff(gt_xy, axis=0), axis=1).sum())
-    gt_duration = float(gt_t[-1])
+    gt_xy = sub.gt_path(track)
+    gt_length = sub.gt_length_m
+    gt_duration = sub.gt_duration_s
     t_limit = max(2.0 * gt_duration, gt_length / 0.4) + 10.0
 
     walker = LipWalker(core.model, float(p0[0]), float(p0[1]), heading0, speed0)
@@ -381,15 +374,6 @@ def plot_episode(scene: Scene, res: EpisodeResult, track_idx: int, path: Path) -
 # --------------------------------------------------------------------------- CLI
 
 
-def pick_substitutions(scenes: list[Scene], count: int, rng: np.random.Generator) -> list[tuple[int, int]]:
-    """``count`` (scene index, track index) pairs drawn without replacement, spread over the scenes."""
-    pool = [(si, ti) for si, sc in enumerate(scenes) for ti in eligible_tracks(sc)]
-    if count >= len(pool):
-        return pool
-    pick = rng.choice(len(pool), size=count, replace=False)
-    return [pool[i] for i in sorted(pick)]
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, required=True, help="ETH/UCY root (folders eth, hotel, univ, zara1, zara2)")
@@ -414,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     for split in args.splits:
         scenes = load_test_scenes(args.data, split)
-        subs = pick_substitutions(scenes, args.episodes, np.random.default_rng(args.seed))
+        subs = pick_substitutions([sc.tracks for sc in scenes], args.episodes, np.random.default_rng(args.seed))
         for pname in args.planners:
             planner_for: Callable[[Scene, int], Planner] | None
             if pname == "straight":

@@ -8,29 +8,14 @@ between the 0.4 s annotations, velocity of the segment being walked).
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
-from shared.eth_ucy import FRAME_ID_STEP, read_trajectory_file, split_files
+from shared.eth_ucy import split_files
+from shared.eth_ucy_substitution import STEP_S, Track, read_tracks
 
-STEP_S = 0.4  # 10 frame ids = 0.4 s (dataset README)
-
-
-@dataclasses.dataclass(frozen=True)
-class Track:
-    ped_id: int
-    t_s: np.ndarray  # (K,) annotation times, 0.4 s apart, no gaps (dataset README)
-    xy_m: np.ndarray  # (K, 2)
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.t_s[-1] - self.t_s[0])
-
-    @property
-    def path_length_m(self) -> float:
-        return float(np.linalg.norm(np.diff(self.xy_m, axis=0), axis=1).sum())
+__all__ = ["STEP_S", "Scene", "Track", "load_test_scenes"]
 
 
 class Scene:
@@ -52,15 +37,7 @@ class Scene:
 
     @classmethod
     def from_file(cls, path: str | Path) -> Scene:
-        rows = read_trajectory_file(path)
-        tracks = []
-        for pid in np.unique(rows[:, 1]):
-            sel = rows[rows[:, 1] == pid]
-            order = np.argsort(sel[:, 0])
-            sel = sel[order]
-            t = sel[:, 0] / FRAME_ID_STEP * STEP_S
-            tracks.append(Track(int(pid), t, sel[:, 2:4].copy()))
-        return cls(Path(path).stem, tracks)
+        return cls(Path(path).stem, read_tracks(path))
 
     def index_of(self, ped_id: int) -> int:
         return int(np.flatnonzero(self.ids == ped_id)[0])

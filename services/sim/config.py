@@ -64,6 +64,9 @@ class CrowdConfig:
     dataset: str = ""
     dataset_start_s: float = 0.0  # dataset time (from its first frame) at sim time 0
     dataset_offset_m: tuple[float, float] = (0.0, 0.0)  # added to dataset x, y
+    # Pedestrian ids of the dataset left out of the replay (e.g. the one the robot replaces in an
+    # ETH/UCY substitution episode). An id the file does not have is an error.
+    dataset_exclude_ids: tuple[int, ...] = ()
     update_rate_hz: float = 50.0  # crowd model / mocap update rate
     publish_rate_hz: float = 10.0  # CrowdState and SceneUpdate
     # True: pedestrian cylinders collide with the robot (kinematic, so they push it). Default off:
@@ -77,6 +80,28 @@ class CrowdConfig:
     def validate(self) -> None:
         if self.update_rate_hz <= 0.0 or self.publish_rate_hz <= 0.0:
             raise ValueError("crowd.update_rate_hz and crowd.publish_rate_hz must be > 0")
+        if self.dataset_exclude_ids and not self.dataset:
+            raise ValueError("crowd.dataset_exclude_ids needs crowd.dataset (there is no replay to exclude from)")
+        if self.dataset_start_s < 0.0:
+            raise ValueError(f"crowd.dataset_start_s must be >= 0, got {self.dataset_start_s}")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """Robot start pose and goal instead of the scenario's; a key left out keeps the scenario's value.
+
+    E.g. an ETH/UCY substitution episode: ``--set crowd.scenario= --set robot.start_m=[x,y]
+    --set robot.start_yaw_rad=a --set robot.goal_m=[x,y]``.
+    """
+
+    start_m: tuple[float, float] | None = None
+    start_yaw_rad: float | None = None
+    goal_m: tuple[float, float] | None = None
+    goal_tolerance_m: float | None = None
+
+    def validate(self) -> None:
+        if self.goal_tolerance_m is not None and self.goal_tolerance_m <= 0.0:
+            raise ValueError(f"robot.goal_tolerance_m must be > 0, got {self.goal_tolerance_m}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,6 +141,7 @@ class SimConfig:
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
     lockstep: LockstepConfig = dataclasses.field(default_factory=LockstepConfig)
     crowd: CrowdConfig = dataclasses.field(default_factory=CrowdConfig)
+    robot: RobotConfig = dataclasses.field(default_factory=RobotConfig)
     pushes: tuple[PushConfig, ...] = ()
     render: RenderConfig = dataclasses.field(default_factory=RenderConfig)
 

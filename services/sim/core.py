@@ -23,6 +23,7 @@ mj_forward per tick would remove that lag at ~40 us.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -31,7 +32,7 @@ import numpy as np
 
 import robot_model as rm
 from robot_model.contacts import ContactReader
-from services.sim.config import SimConfig
+from services.sim.config import RobotConfig, SimConfig
 from services.sim.crowd import Crowd, SocialForceCrowd
 from services.sim.crowd_replay import ReplayCrowd
 from services.sim.scenario import Scenario, load_scenario, robot_radius_m
@@ -56,7 +57,9 @@ def make_crowd(config: SimConfig, scenario: Scenario) -> Crowd:
     """ETH/UCY replay when a dataset is configured, else the scenario's social-force crowd."""
     cc = config.crowd
     if cc.dataset:
-        return ReplayCrowd.from_file(cc.dataset, start_s=cc.dataset_start_s, offset_m=cc.dataset_offset_m)
+        return ReplayCrowd.from_file(
+            cc.dataset, start_s=cc.dataset_start_s, offset_m=cc.dataset_offset_m, exclude_ids=cc.dataset_exclude_ids
+        )
     if scenario.pedestrians:
         return SocialForceCrowd(
             scenario.pedestrians,
@@ -66,6 +69,23 @@ def make_crowd(config: SimConfig, scenario: Scenario) -> Crowd:
             robot_radius_m(),
         )
     return Crowd(0)
+
+
+def with_robot_override(scenario: Scenario, robot: RobotConfig) -> Scenario:
+    """The scenario with the config's ``[robot]`` start pose / goal (keys left out: the scenario's)."""
+    changes = {
+        name: value
+        for name, value in (
+            ("start_m", robot.start_m),
+            ("start_yaw_rad", robot.start_yaw_rad),
+            ("goal_m", robot.goal_m),
+            ("goal_tolerance_m", robot.goal_tolerance_m),
+        )
+        if value is not None
+    }
+    if not changes:
+        return scenario
+    return dataclasses.replace(scenario, robot=dataclasses.replace(scenario.robot, **changes))
 
 
 def _every(rate_hz: float, control_rate_hz: float) -> int:
@@ -78,7 +98,9 @@ class SimCore:
     def __init__(self, config: SimConfig | None = None, scenario: Scenario | None = None, crowd: Crowd | None = None):
         cfg = config or SimConfig()
         self.config = cfg
-        self.scenario = scenario if scenario is not None else load_scenario(cfg.crowd.scenario)
+        self.scenario = with_robot_override(
+            scenario if scenario is not None else load_scenario(cfg.crowd.scenario), cfg.robot
+        )
         self.crowd = crowd if crowd is not None else make_crowd(cfg, self.scenario)
         self.model = build_model(self.crowd.radius, cfg.crowd.pedestrians_collide, self.scenario.robot.goal_m)
         self.data = mujoco.MjData(self.model)

@@ -6,6 +6,10 @@ of a pedestrian (2.5 Hz -> the crowd rate); the velocity is the segment's slope.
 in the scene from its first to its last sample and out of it across a missing sample (tracking
 gap). Replayed pedestrians do not react to the robot: it is a recording.
 
+``exclude_ids`` leaves pedestrians out (the one the robot replaces in an ETH/UCY substitution
+episode); the time base stays the file's first frame, whoever is excluded. An id the file does
+not have raises ValueError naming the file and the ids it has.
+
 Slots are assigned once at load (greedy interval colouring by first appearance), so the MuJoCo
 pool is exactly the largest number of pedestrians present at once and a slot never changes hands
 while its pedestrian is in the scene.
@@ -49,11 +53,26 @@ class ReplayCrowd(Crowd):
         start_s: float = 0.0,
         offset_m: tuple[float, float] = (0.0, 0.0),
         radius_m: float | None = None,
+        exclude_ids: tuple[int, ...] | list[int] = (),
+        source: str = "dataset",
     ) -> None:
         frames = rows[:, 0]
-        step = np.rint((frames - frames.min()) / FRAME_ID_STEP).astype(np.int64)
-        ped_ids, ped_idx = np.unique(rows[:, 1].astype(np.int64), return_inverse=True)
-        num_steps = int(step.max()) + 2  # one NaN column past the end: no bounds checks later
+        step_all = np.rint((frames - frames.min()) / FRAME_ID_STEP).astype(np.int64)
+        num_steps = int(step_all.max()) + 2  # one NaN column past the end: no bounds checks later
+        all_ids = rows[:, 1].astype(np.int64)
+        keep = np.ones(len(rows), dtype=bool)
+        if len(exclude_ids):
+            have = np.unique(all_ids)
+            missing = sorted({int(i) for i in exclude_ids} - {int(i) for i in have})
+            if missing:
+                raise ValueError(
+                    f"crowd.dataset_exclude_ids: pedestrian id(s) {missing} not in {source} "
+                    f"({len(have)} pedestrians, ids {_id_summary(have)})"
+                )
+            keep = ~np.isin(all_ids, np.asarray(list(exclude_ids), dtype=np.int64))
+        step = step_all[keep]
+        ped_ids, ped_idx = np.unique(all_ids[keep], return_inverse=True)
+        rows = rows[keep]
         # Dense [ped, sample] grid, NaN = not observed.
         self._grid = np.full((len(ped_ids), num_steps, 2), np.nan)
         self._grid[ped_idx, step] = rows[:, 2:4] + np.asarray(offset_m, dtype=float)
@@ -65,6 +84,7 @@ class ReplayCrowd(Crowd):
         if radius_m is not None:
             self.radius[:] = radius_m
         self.ped_ids = ped_ids.astype(np.uint32)
+        self.excluded_ids = tuple(sorted({int(i) for i in exclude_ids}))
         self.slot_of_ped = slot_of_ped
         self.start_s = start_s
         self.num_samples = num_steps - 1
@@ -74,9 +94,15 @@ class ReplayCrowd(Crowd):
 
     @classmethod
     def from_file(
-        cls, path: str | Path, start_s: float = 0.0, offset_m: tuple[float, float] = (0.0, 0.0)
+        cls,
+        path: str | Path,
+        start_s: float = 0.0,
+        offset_m: tuple[float, float] = (0.0, 0.0),
+        exclude_ids: tuple[int, ...] | list[int] = (),
     ) -> ReplayCrowd:
-        return cls(read_trajectories(path), start_s=start_s, offset_m=offset_m)
+        return cls(
+            read_trajectories(path), start_s=start_s, offset_m=offset_m, exclude_ids=exclude_ids, source=str(path)
+        )
 
     @property
     def duration_s(self) -> float:
@@ -110,6 +136,11 @@ class ReplayCrowd(Crowd):
         self.ids[slots] = self.ped_ids[cand[ok]]
         self.pos[slots] = p0[ok] + alpha * seg[ok]
         self.vel[slots] = seg[ok] / SAMPLE_PERIOD_S
+
+
+def _id_summary(ids: np.ndarray, limit: int = 12) -> str:
+    ids = [int(i) for i in ids]
+    return ", ".join(map(str, ids)) if len(ids) <= limit else f"{ids[0]}..{ids[-1]}"
 
 
 def _assign_slots(first: np.ndarray, last: np.ndarray) -> np.ndarray:

@@ -34,6 +34,7 @@ from services.mpc.config import load_mpc_config  # noqa: E402
 from services.mpc.core import MpcCore  # noqa: E402
 from services.mpc.scenes import load_test_scenes  # noqa: E402
 from shared.eth_ucy import SPLITS  # noqa: E402
+from shared.eth_ucy_substitution import pick_substitutions  # noqa: E402
 from shared.limits import load_limits  # noqa: E402
 from shared.loop import try_realtime  # noqa: E402
 
@@ -60,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     queue = []
     for split, sc in scenes.items():
-        queue += [(split, si, ti) for si, ti in eval_lip.pick_substitutions(sc, 200, rng)]
+        queue += [(split, si, ti) for si, ti in pick_substitutions([s.tracks for s in sc], 200, rng)]
     order = rng.permutation(len(queue))  # interleave scenes
     planners = {}
     gc.collect()
