@@ -75,7 +75,7 @@ def table(scores: list[Score], seconds: list[float]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-type", type=int, default=10_000)
-    ap.add_argument("--types", nargs="*", default=[], help="message type names (default: all 8)")
+    ap.add_argument("--types", nargs="*", default=[], help="message type names (default: all)")
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--huge-len", type=int, default=5000, help="max elements of a 'huge' repeated field")
     args = ap.parse_args(argv)

@@ -38,6 +38,7 @@ TOPICS: tuple[Topic, ...] = (
     topics.GOAL,
     topics.GAIT,
     topics.BASE_POSE,
+    topics.heartbeat("wbc"),  # the launcher's watchdog subscribes to every service's heartbeat
 )
 DROPS = ("wrong_schema", "decode_error", "non_finite", "duplicate", "out_of_order")
 ANY = frozenset({"delivered", *DROPS})
