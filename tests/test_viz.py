@@ -44,3 +44,19 @@ def test_foxglove_layout_names_the_scene_topics():
     layout = json.loads((Path(__file__).resolve().parents[1] / "foxglove" / "layout.json").read_text())
     panel = layout["configById"]["3D!scene"]
     assert {"digit/viz/scene", "digit/viz/plan"} <= set(panel["topics"])
+    # message paths name the recorded topic as it is in the MCAP (no leading slash: Foxglove's
+    # path grammar takes ``digit/gait/status.field``; ``/digit/...`` would be another topic)
+    known = {f"digit/{t.key}": t.msg_type for t in vars(topics).values() if isinstance(t, topics.Topic)}
+    for make in (topics.diagnostics, topics.events):
+        known.update({f"digit/{make(s).key}": make(s).msg_type for s in ("sim", "wbc", "mpc")})
+    paths = [p["value"] for c in layout["configById"].values() for p in c.get("paths", [])]
+    paths += [c["topicPath"] for c in layout["configById"].values() if "topicPath" in c]
+    assert paths
+    for path in paths:
+        topic, _, fields = path.partition(".")
+        assert topic in known, path
+        desc = known[topic].DESCRIPTOR
+        for name in [f.split("[")[0] for f in fields.split(".") if f]:  # every field exists
+            assert name in desc.fields_by_name, path
+            field = desc.fields_by_name[name]
+            desc = field.message_type if field.message_type is not None else desc

@@ -61,10 +61,10 @@ class EpisodeSpec:
     namespace: str = ""
     wall_timeout_s: float = 300.0
     # Lockstep: start sim and wbc after everything else, so sim time 0 finds the planner loaded
-    # and the goal published. Otherwise the crowd moves for the seconds (wall-clock dependent)
-    # the planner takes to load while the robot stands; for an ETH/UCY substitution that puts
-    # the replayed people seconds ahead of the robot's start.
-    start_sim_last: bool = False
+    # and the goal published. Otherwise the crowd moves for the seconds (wall-clock dependent,
+    # so episodes differ between machines) the planner takes to load while the robot stands;
+    # for an ETH/UCY substitution that puts the replayed people seconds ahead of the robot.
+    start_sim_last: bool = True
 
     def robot(self) -> RobotSpec:
         """The robot's start pose and goal: the scenario's, with this spec's overrides."""
