@@ -1,7 +1,7 @@
 """The main job: the whole stack walks Digit through a crowd scenario to its goal.
 
     ./stack demo [--scenario head_on] [--planner stl|nostl] [--mode realtime|lockstep]
-                 [--duration 60] [--dataset FILE --dataset-start 40] [--out logs/demo-...]
+                 [--duration 60] [--dataset FILE [--dataset-start 40 | --replace-ped ID]] [--out logs/demo-...]
 
 Launches router, recorder, sim, wbc, mpc, planner and goal (services/demo/stack.toml),
 records everything to MCAP under logs/, and ends with a summary (goal, time to goal,
@@ -11,6 +11,7 @@ closest pedestrian, collisions, falls, loop latency per service) and a PNG of th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -19,6 +20,28 @@ from pathlib import Path
 from services.demo.episode import EpisodeSpec, control_latency_us, latency_report, run_episode
 from services.demo.plot import plot_episode
 from services.sim.scenario import list_scenarios, load_scenario
+from shared.eth_ucy_substitution import read_tracks, substitution
+
+
+def substituted(spec: EpisodeSpec, ped_id: int) -> EpisodeSpec:
+    """``spec`` with Digit in pedestrian ``ped_id``'s place (paper Sec. IV-C): their start and goal,
+    the replay from their start instant, without them."""
+    if not spec.dataset:
+        raise ValueError("needs --dataset")
+    tracks = read_tracks(spec.dataset)
+    index = next((i for i, t in enumerate(tracks) if t.ped_id == ped_id), None)
+    if index is None:
+        ids = [t.ped_id for t in tracks]
+        raise ValueError(f"pedestrian {ped_id} not in {spec.dataset} (ids {min(ids)}..{max(ids)})")
+    sub = substitution(tracks, index)
+    return dataclasses.replace(
+        spec,
+        dataset_start_s=sub.replay_start_s,
+        dataset_exclude_ids=(sub.ped_id,),
+        robot_start_m=sub.start_xy,
+        robot_start_yaw_rad=sub.start_yaw_rad,
+        robot_goal_m=sub.goal_xy,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,6 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="time limit in simulation seconds")
     ap.add_argument("--dataset", default="", help="ETH/UCY scene file: replay its pedestrians")
     ap.add_argument("--dataset-start", type=float, default=0.0)
+    ap.add_argument(
+        "--replace-ped",
+        type=int,
+        default=None,
+        metavar="ID",
+        help="with --dataset: Digit takes this pedestrian's place (their start, their goal; left out of the replay)",
+    )
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     try:
@@ -47,10 +77,16 @@ def main(argv: list[str] | None = None) -> int:
         dataset=args.dataset,
         dataset_start_s=args.dataset_start,
     )
+    if args.replace_ped is not None:
+        try:
+            spec = substituted(spec, args.replace_ped)
+        except (ValueError, OSError) as exc:
+            print(f"error: --replace-ped: {exc}", file=sys.stderr)
+            return 2
     if not spec.model_path().is_file():
         print(f"error: planner model not found: {spec.model_path()}", file=sys.stderr)
         return 2
-    goal = tuple(scen.robot.goal_m)
+    goal = tuple(spec.robot().goal_m)
     print(f"[demo] scenario {args.scenario}: {scen.description}")
     print(f"[demo] planner {spec.model_path().name}, {args.mode} mode, logs in {out}")
     last = [0.0]

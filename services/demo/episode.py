@@ -60,7 +60,7 @@ class EpisodeSpec:
     record: bool = True
     namespace: str = ""
     wall_timeout_s: float = 300.0
-    # Lockstep: start sim and wbc after everything else, so sim time 0 finds the planner loaded
+    # Start sim and wbc after everything else, so sim time 0 finds the planner loaded
     # and the goal published. Otherwise the crowd moves for the seconds (wall-clock dependent,
     # so episodes differ between machines) the planner takes to load while the robot stands;
     # for an ETH/UCY substitution that puts the replayed people seconds ahead of the robot.
@@ -164,9 +164,12 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
         elif s.name == "goal":
             args = ["serve", "--x", str(goal[0]), "--y", str(goal[1]), "--tolerance", str(tol)]
         services.append(dataclasses.replace(s, args=args))
-    if spec.start_sim_last and spec.mode == "lockstep":
-        last = ("sim", "wbc")
-        services = [s for s in services if s.name not in last] + [s for s in services if s.name in last]
+    if spec.start_sim_last:
+        # lockstep: the sim waits for its controller; real time: the WBC must already listen when
+        # the sim's clock starts, or the robot stands in the sim's damping fallback meanwhile
+        last = ("sim", "wbc") if spec.mode == "lockstep" else ("wbc", "sim")
+        rest = [s for s in services if s.name not in last]
+        services = rest + [next(s for s in services if s.name == name) for name in last]
     return dataclasses.replace(base, service=services)
 
 

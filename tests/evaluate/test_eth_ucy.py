@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.demo.episode import build_launch
+from services.demo.episode import EpisodeSpec, build_launch
 from services.evaluate import __main__ as evaluate
 from services.evaluate.eth_ucy import dataset_scenes, episode_spec, substitution_episodes, time_limit_s
 from services.evaluate.report import closest_pair, collision_onsets, eth_ucy_report
@@ -147,3 +147,25 @@ def test_contact_onsets_say_who_closed_the_gap(tmp_path: Path) -> None:
     assert math.isclose(onset["pedestrian_closing_mps"], 1.0, abs_tol=1e-6)
     assert math.isclose(onset["robot_closing_mps"], 0.1, abs_tol=1e-6) and onset["robot_speed_mps"] < 0.2
     assert collision_onsets({"log_dir": str(tmp_path / "none")}) == []
+
+
+def test_demo_replace_ped_builds_the_same_substitution(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from services.demo.__main__ import main as demo_main
+    from services.demo.__main__ import substituted
+
+    path = write_root(tmp_path)
+    (ep,) = substitution_episodes(tmp_path, 5, ["eth"])
+    spec = substituted(EpisodeSpec(scenario="head_on", mode="realtime", dataset=str(path)), WALKER)
+    assert spec.dataset_exclude_ids == (WALKER,) and spec.dataset_start_s == ep.sub.replay_start_s
+    assert spec.robot().start_m == ep.sub.start_xy and spec.robot().goal_m == ep.sub.goal_xy
+    core = sim_from_launch(spec)
+    assert WALKER not in core.crowd.ped_ids.tolist()
+    np.testing.assert_allclose(core.data.qpos[0:2], walker_xy(7))
+    # real time: the WBC listens before the sim's clock starts (else the robot waits in damping)
+    names = [s.name for s in build_launch(spec, 7447, Path("/tmp/unused"), spec.robot().goal_m, 0.3).service]
+    assert names[-2:] == ["wbc", "sim"] and names[0] == "router"
+    # a person the file does not have, or no dataset: one clear line, exit code 2
+    assert demo_main(["--dataset", str(path), "--replace-ped", "42", "--out", str(tmp_path / "o")]) == 2
+    assert "pedestrian 42 not in" in capsys.readouterr().err
+    assert demo_main(["--replace-ped", "7", "--out", str(tmp_path / "o")]) == 2
+    assert "needs --dataset" in capsys.readouterr().err
