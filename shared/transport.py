@@ -254,7 +254,10 @@ class Publisher(Generic[M]):
             h = msg.header
             h.seq = self._seq
             h.stamp_ns = stamp
-            h.source = self._source
+            if h.source != self._source:
+                # only when it differs: upb keeps every string assigned to a message in the
+                # message's arena until the message dies, so a reused message grew ~7 B/publish
+                h.source = self._source
             if sim_time_s is not None:
                 h.sim_time_s = sim_time_s
             if cause is not None:

@@ -126,7 +126,7 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
         if s.name == "recorder":
             if not spec.record:
                 continue
-            args = ["--quiet", "--output-dir", str(out_dir)]
+            args = [*s.args, "--output-dir", str(out_dir)]  # stack.toml's (quiet, rotation) + the episode's folder
         elif s.name == "sim":
             args = ["--set", f"mode={spec.mode}", "--set", f"crowd.scenario={spec.scenario}"]
             # the episode seed perturbs the pedestrians' starts and speeds (scenario jitter)

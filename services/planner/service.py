@@ -92,7 +92,7 @@ class PlannerService(Service):
         self._poses_lock = threading.Lock()
         self.people: dict[int, collections.deque] = {}
         self.people_seen_s: dict[int, float] = {}
-        self._path = msgs.Path()
+        self._model_name = ""
 
     def configure(self) -> None:
         torch.set_num_threads(1)
@@ -109,7 +109,7 @@ class PlannerService(Service):
                 crowd_timeout_s=self.config.crowd_timeout_s,
             )
         )
-        self._path.model = model.name
+        self._model_name = model.name
         self.pose = self.bus.latest(topics.BASE_POSE, validate=self._on_pose)
         self.crowd = self.bus.latest(topics.CROWD, validate=self._valid_crowd)
         self.goal = self.bus.latest(topics.GOAL)
@@ -193,11 +193,12 @@ class PlannerService(Service):
         return m
 
     def _publish(self, path, samples, scores, goal, crowd, t_s: float) -> msgs.Path:
-        m = self._path
+        # A fresh message per plan (2.5 Hz): upb never frees the sub-messages of a reused one
+        # (``del samples[:]`` + ``add()`` grew the planner ~10 KB/s in the hour-long soak).
+        m = msgs.Path(model=self._model_name)
         m.x_m[:] = path[:, 0]
         m.y_m[:] = path[:, 1]
         m.dt_s = self.period_s
-        del m.samples[:]
         for k in range(samples.shape[0]):
             s = m.samples.add()
             s.x_m.extend(samples[k, :, 0])

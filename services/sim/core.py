@@ -419,7 +419,9 @@ class SimCore:
         msg.vx_mps[:] = c.vel[a, 0]
         msg.vy_mps[:] = c.vel[a, 1]
         msg.radius_m[:] = c.radius[a]
-        msg.scenario = self.scenario.name if not self.config.crowd.dataset else f"replay:{self.config.crowd.dataset}"
+        name = self.scenario.name if not self.config.crowd.dataset else f"replay:{self.config.crowd.dataset}"
+        if msg.scenario != name:  # (a reused message keeps every assigned string: assign once)
+            msg.scenario = name
 
     def pop_events(self) -> list[SimEvent]:
         """Events since the last call (oldest first)."""

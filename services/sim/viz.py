@@ -1,13 +1,14 @@
 """Foxglove SceneUpdate of the sim's world (pedestrian cylinders, the robot's footprint, the goal).
 
-One reused message: entity ``crowd`` holds a cylinder per pedestrian in the scene (the whole
-entity is replaced on every update, so pedestrians that left a replay vanish without explicit
-deletions), ``robot`` a translucent cylinder of the robot radius, ``goal`` a flat disc.
+Entity ``crowd`` holds a cylinder per pedestrian in the scene (the whole entity is replaced on
+every update, so pedestrians that left a replay vanish without explicit deletions), ``robot`` a
+translucent cylinder of the robot radius, ``goal`` a flat disc.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from services.sim.scene import PED_RGBA, PEDESTRIAN_HEIGHT_M
@@ -26,13 +27,15 @@ def _set_cylinder(cyl, x: float, y: float, z: float, diameter: float, height: fl
 
 
 class SceneBuilder:
-    """Fills one SceneUpdate in place from the sim's crowd and robot pose."""
+    """One SceneUpdate per call from the sim's crowd and robot pose (10 Hz).
+
+    A fresh message each time: upb frees a message's sub-messages only with the message, so a
+    reused one whose crowd entity shrinks and grows (a replay) would grow without bound.
+    """
 
     def __init__(self, robot_radius_m: float, goal_xy: tuple[float, float] | None) -> None:
-        self.msg = SceneUpdate()
         self.robot_radius_m = robot_radius_m
-        self._crowd = self.msg.entities.add(id="crowd", frame_id=FRAME_ID)
-        self._robot = self.msg.entities.add(id="robot", frame_id=FRAME_ID)
+        self._robot = SceneEntity(id="robot", frame_id=FRAME_ID)
         _set_cylinder(
             self._robot.cylinders.add(),
             0.0,
@@ -42,32 +45,33 @@ class SceneBuilder:
             ROBOT_HEIGHT_M,
             (0.2, 0.4, 0.9, 0.35),
         )
-        self._goal = None
+        self._goal: SceneEntity | None = None
         if goal_xy is not None:
-            self._goal = self.msg.entities.add(id="goal", frame_id=FRAME_ID)
+            self._goal = SceneEntity(id="goal", frame_id=FRAME_ID)
             _set_cylinder(
                 self._goal.cylinders.add(), float(goal_xy[0]), float(goal_xy[1]), 0.005, 0.6, 0.01, (0.2, 0.8, 0.3, 0.8)
             )
+        self.msg = SceneUpdate()  # the last update built
 
     def update(
         self, sim_time_s: float, robot_xy: np.ndarray, pos: np.ndarray, radius: np.ndarray, active: np.ndarray
     ) -> SceneUpdate:
+        msg = SceneUpdate()
+        crowd = msg.entities.add(id="crowd", frame_id=FRAME_ID)
+        robot = msg.entities.add()
+        robot.CopyFrom(self._robot)
+        if self._goal is not None:
+            msg.entities.add().CopyFrom(self._goal)
         sec = int(sim_time_s)
         nanos = int(round((sim_time_s - sec) * 1e9))
-        for entity in self.msg.entities:
+        for entity in msg.entities:
             entity.timestamp.seconds, entity.timestamp.nanos = sec, nanos
-        robot = self._robot.cylinders[0].pose.position
-        robot.x, robot.y = float(robot_xy[0]), float(robot_xy[1])
-        cyls = self._crowd.cylinders
-        slots = np.flatnonzero(active)
-        while len(cyls) < len(slots):
-            cyls.add()
-        if len(cyls) > len(slots):
-            del cyls[len(slots) :]
+        p = robot.cylinders[0].pose.position
+        p.x, p.y = float(robot_xy[0]), float(robot_xy[1])
         half = 0.5 * PEDESTRIAN_HEIGHT_M
-        for cyl, slot in zip(cyls, slots):
+        for slot in np.flatnonzero(active):
             _set_cylinder(
-                cyl,
+                crowd.cylinders.add(),
                 float(pos[slot, 0]),
                 float(pos[slot, 1]),
                 half,
@@ -75,4 +79,5 @@ class SceneBuilder:
                 PEDESTRIAN_HEIGHT_M,
                 PED_RGBA,
             )
-        return self.msg
+        self.msg = msg
+        return msg

@@ -52,6 +52,28 @@ def test_typed_delivery_fills_header(pair):
     assert h.stamp_ns > 0
 
 
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+def test_republishing_one_message_does_not_grow_memory(pair):
+    """The 1 kHz loops reuse one message per topic. upb keeps every string ever assigned to a
+    message alive in its arena, so re-assigning the header's source on each publish leaked
+    ~7 B per message (0.45 MB/min per 1 kHz publisher in the hour-long soak)."""
+    a, _ = pair
+    pub = a.publisher(topics.JOINT_COMMAND)
+    m = msgs.JointCommand(torque_nm=[0.0] * 20)
+    for _ in range(20_000):  # warm-up: allocator pools, zenoh buffers
+        pub.publish(m, sim_time_s=0.5)
+    before = _rss_mb()
+    for i in range(200_000):
+        m.for_tick = i
+        pub.publish(m, sim_time_s=0.5)
+    assert m.header.source == "alpha" and m.header.seq == 220_000
+    assert _rss_mb() - before < 0.5  # the leak gave 1.5 MB here
+
+
 def test_bad_inputs_are_dropped_and_counted(pair):
     a, b = pair
     got = []
