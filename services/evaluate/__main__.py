@@ -34,6 +34,7 @@ from services.demo.episode import EpisodeSpec
 from services.evaluate.eth_ucy import episode_spec, substitution_episodes
 from services.evaluate.report import closest_pair, eth_ucy_report, summary_table, write_figures
 from services.evaluate.runner import run_job
+from services.launch.launcher import die_with_parent
 from services.sim.scenario import list_scenarios
 
 
@@ -143,7 +144,8 @@ def _run(jobs: list[tuple], out: Path, workers: int) -> list[dict]:
     results: list[dict] = []
     ctx = mp.get_context("spawn")
     with (
-        cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool,
+        # workers (and through their launchers every stack) die with this process, even by SIGKILL
+        cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=die_with_parent) as pool,
         (out / "results.jsonl").open("w") as fh,
     ):
         futures = {pool.submit(run_job, job): job for job in jobs}

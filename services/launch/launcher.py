@@ -32,7 +32,7 @@ from shared.transport import ENV_NAMESPACE, ENV_ROUTER, Bus, Publisher
 SUPERVISOR_PRIORITY = 20  # SCHED_FIFO; control loops run at 50, their workers at 45
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Child-side: get SIGTERM if the launcher dies, even by SIGKILL (Linux prctl PDEATHSIG),
     so a killed launcher never leaves a headless robot stack behind."""
     try:
@@ -45,7 +45,7 @@ def _die_with_parent() -> None:
 
 def _child_setup(cpus: list[int]):
     def setup() -> None:
-        _die_with_parent()
+        die_with_parent()
         if cpus:
             # a pinned control process keeps its caches warm between 1 kHz ticks
             os.sched_setaffinity(0, set(cpus))

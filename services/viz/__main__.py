@@ -73,7 +73,7 @@ class VizService(Service):
                 sph.color.r, sph.color.g, sph.color.b, sph.color.a = 0.2, 0.4, 1.0, 1.0
         if self.footsteps:
             e = m.entities.add(id="footsteps", frame_id="world")
-            for x, y in self.footsteps:
+            for x, y in tuple(self.footsteps):  # a snapshot: the gait callback appends on Zenoh's thread
                 c = e.cubes.add()
                 c.pose.position.x, c.pose.position.y, c.pose.position.z = x, y, 0.01
                 c.pose.orientation.w = 1.0
