@@ -26,6 +26,8 @@ from shared.transport import Bus
 HEARTBEAT_PERIOD_S = 0.02
 STALL_TIMEOUT_S = 0.075
 CHECK_PERIOD_S = 0.005
+SELF_PAUSE_S = 0.02  # a check this late means the monitor's own process was paused
+BLIND_GRACE_S = 0.04  # then wait this long for the backlog of heartbeats before judging
 
 
 class HealthMonitor:
@@ -52,6 +54,11 @@ class HealthMonitor:
         self._last_ns: dict[str, int] = {}
         self._healthy: dict[str, bool] = {}
         self.stalls: dict[str, int] = {}  # stall transitions per service
+        self.self_pauses = 0  # checks that found the monitor itself paused (verdicts deferred)
+        self._last_check_ns = 0
+        self._grace_until_ns = 0
+        self._paused_ns = int(SELF_PAUSE_S * 1e9)
+        self._grace_ns = int(BLIND_GRACE_S * 1e9)
         self._on_change = on_change
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -92,8 +99,20 @@ class HealthMonitor:
 
     # -- transitions (checker thread) ---------------------------------------------
     def check(self, now_ns: int | None = None) -> list[tuple[str, bool, float]]:
-        """Transitions since the last check: (name, healthy, silence_s)."""
+        """Transitions since the last check: (name, healthy, silence_s).
+
+        If the monitor itself did not run for a while (its process paused: a GC pass, the GIL,
+        preemption), heartbeats that arrived meanwhile may not have been delivered yet, and
+        every service would look silent at once: no verdict until ``BLIND_GRACE_S`` after it
+        runs again. A real stall is then reported that much later, a false one not at all.
+        """
         now = now_ns if now_ns is not None else time.monotonic_ns()
+        if self._last_check_ns and now - self._last_check_ns > self._paused_ns:
+            self._grace_until_ns = now + self._grace_ns
+            self.self_pauses += 1
+        self._last_check_ns = now
+        if now < self._grace_until_ns:
+            return []
         changes = []
         with self._lock:
             for name, last in list(self._last_ns.items()):

@@ -26,7 +26,7 @@ from pathlib import Path
 from services.launch.spec import LaunchSpec, ServiceSpec
 from shared import msgs, topics
 from shared.health import HealthMonitor
-from shared.loop import promote_other_threads
+from shared.loop import promote_other_threads, quiet_gc
 from shared.transport import ENV_NAMESPACE, ENV_ROUTER, Bus, Publisher
 
 SUPERVISOR_PRIORITY = 20  # SCHED_FIFO; control loops run at 50, their workers at 45
@@ -211,6 +211,9 @@ class Launcher:
             if not ok and not mp.running():
                 raise RuntimeError(f"service '{mp.spec.name}' exited during start-up; see {mp.log_path}")
         self._ensure_bus()
+        # a full GC pass over this process's start-up objects (matplotlib, numpy, ...) paused the
+        # watchdog ~130 ms in the soak; frozen objects are not traversed again
+        quiet_gc()
 
     def poll(self) -> None:
         """Restart exited services per policy. Call periodically."""

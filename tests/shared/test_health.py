@@ -123,3 +123,24 @@ def test_heartbeat_carries_progress_and_foreign_names_are_dropped(router_endpoin
 def test_bad_timeout_is_an_error(router_endpoint, namespace):
     with Bus("watcher", namespace=namespace, router=router_endpoint) as bus, pytest.raises(ValueError, match="timeout"):
         HealthMonitor(bus, timeout_s=0.0)
+
+
+def test_a_paused_monitor_defers_its_verdict_instead_of_reporting_everyone(router_endpoint, namespace):
+    """After the monitor's own process was paused (GC, GIL), everyone looks silent at once:
+    no verdict until the grace period has let the queued heartbeats in."""
+    from shared.health import BLIND_GRACE_S
+
+    with Bus("watcher", namespace=namespace, router=router_endpoint) as bus:
+        monitor = HealthMonitor(bus)  # passive: the test drives check()
+        t0 = 1_000_000_000_000
+        monitor._last_ns.update({"a": t0, "b": t0})
+        assert monitor.check(t0 + 1_000_000) == [("a", True, 0.001), ("b", True, 0.001)]
+        late = t0 + 200_000_000  # the next check 199 ms later: the monitor itself was paused
+        assert monitor.check(late) == [] and monitor.self_pauses == 1
+        monitor._last_ns["a"] = late + 1_000_000  # a's queued heartbeat arrives in the grace period
+        grace_end = late + int(BLIND_GRACE_S * 1e9)
+        for t in range(late + 5_000_000, grace_end, 5_000_000):
+            assert monitor.check(t) == []
+        changes = monitor.check(grace_end)
+        assert [(n, ok) for n, ok, _ in changes] == [("b", False)]  # b is really silent: reported
+        assert monitor.stalls == {"b": 1}
