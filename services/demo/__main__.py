@@ -11,7 +11,6 @@ closest pedestrian, collisions, falls, loop latency per service) and a PNG of th
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 import time
@@ -33,15 +32,7 @@ def substituted(spec: EpisodeSpec, ped_id: int) -> EpisodeSpec:
     if index is None:
         ids = [t.ped_id for t in tracks]
         raise ValueError(f"pedestrian {ped_id} not in {spec.dataset} (ids {min(ids)}..{max(ids)})")
-    sub = substitution(tracks, index)
-    return dataclasses.replace(
-        spec,
-        dataset_start_s=sub.replay_start_s,
-        dataset_exclude_ids=(sub.ped_id,),
-        robot_start_m=sub.start_xy,
-        robot_start_yaw_rad=sub.start_yaw_rad,
-        robot_goal_m=sub.goal_xy,
-    )
+    return spec.substituting(substitution(tracks, index))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,6 +32,7 @@ from services.launch.launcher import Launcher
 from services.launch.spec import LaunchSpec, load_launch
 from services.sim.scenario import RobotSpec, load_scenario  # TODO(move to shared/): scenario files are shared data
 from shared import msgs, topics
+from shared.eth_ucy_substitution import Substitution
 from shared.limits import load_limits
 from shared.transport import ENV_ROUTER, Bus
 from shared.transport import free_loopback_port as free_port
@@ -65,6 +66,18 @@ class EpisodeSpec:
     # so episodes differ between machines) the planner takes to load while the robot stands;
     # for an ETH/UCY substitution that puts the replayed people seconds ahead of the robot.
     start_sim_last: bool = True
+
+    def substituting(self, sub: Substitution) -> EpisodeSpec:
+        """This spec with Digit in ``sub``'s pedestrian's place (paper Sec. IV-C): their start
+        pose and goal, the replay (``dataset``) from their start instant, without them."""
+        return dataclasses.replace(
+            self,
+            dataset_start_s=sub.replay_start_s,
+            dataset_exclude_ids=(sub.ped_id,),
+            robot_start_m=sub.start_xy,
+            robot_start_yaw_rad=sub.start_yaw_rad,
+            robot_goal_m=sub.goal_xy,
+        )
 
     def robot(self) -> RobotSpec:
         """The robot's start pose and goal: the scenario's, with this spec's overrides."""

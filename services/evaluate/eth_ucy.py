@@ -119,11 +119,6 @@ def episode_spec(ep: SubstitutionEpisode, planner: str, planner_split: str, **kw
         time_limit_s=ep.time_limit_s,
         seed=ep.index,
         dataset=str(Path(ep.file).resolve()),
-        dataset_start_s=ep.sub.replay_start_s,
-        dataset_exclude_ids=(ep.sub.ped_id,),
-        robot_start_m=ep.sub.start_xy,
-        robot_start_yaw_rad=ep.sub.start_yaw_rad,
-        robot_goal_m=ep.sub.goal_xy,
         start_sim_last=True,  # sim time 0 = the person's start, with the planner and the goal ready
         **kw,
-    )
+    ).substituting(ep.sub)

@@ -220,13 +220,18 @@ def test_velocity_box_is_the_walking_controller_envelope(core: MpcCore) -> None:
     assert core.limits.v_sag_min_mps == pytest.approx(max(LIMITS.v_sag_min_mps, CFG.service.min_touchdown_speed_mps))
 
 
-def test_infeasible_plan_yields_in_place() -> None:
-    """A pedestrian walking straight into the plan start: no safe plan along the path -> stop, heading held."""
-    cfg = load_mpc_config(overrides={"service": {"yield_when_infeasible": True}})
-    core = MpcCore(LIMITS, cfg)
+def _yielding_core_walking_to_goal():
+    """An MPC that may yield, walking from the origin toward (10, 0): (core, state, touchdown state, its time)."""
+    core = MpcCore(LIMITS, load_mpc_config(overrides={"service": {"yield_when_infeasible": True}}))
     core.set_goal(10.0, 0.0)
     s = _walking_state(0.0, 0.0, 0)
     state0, t0 = core.predict_touchdown(s)
+    return core, s, state0, t0
+
+
+def test_infeasible_plan_yields_in_place() -> None:
+    """A pedestrian walking straight into the plan start: no safe plan along the path -> stop, heading held."""
+    core, s, state0, t0 = _yielding_core_walking_to_goal()
     ped = np.array([[state0[0] + 0.9, 0.0]])
     core.set_crowd(CrowdInput(t0, ped, np.array([[-1.2, 0.0]])))
     cmd = core.step(s)
@@ -237,11 +242,7 @@ def test_infeasible_plan_yields_in_place() -> None:
 
 def test_no_yield_to_someone_standing_in_the_way() -> None:
     """A person standing just ahead (a social-force deadlock: both would wait): plan round them."""
-    cfg = load_mpc_config(overrides={"service": {"yield_when_infeasible": True}})
-    core = MpcCore(LIMITS, cfg)
-    core.set_goal(10.0, 0.0)
-    s = _walking_state(0.0, 0.0, 0)
-    state0, t0 = core.predict_touchdown(s)
+    core, s, state0, t0 = _yielding_core_walking_to_goal()
     core.set_crowd(CrowdInput(t0, np.array([[state0[0] + 0.8, 0.0]]), np.zeros((1, 2))))
     cmd = core.step(s)
     assert cmd.infeasible  # starts inside the barrier
