@@ -46,6 +46,7 @@ class FaultResult:
     liveliness_ms: float | None = None
     fell: bool = False
     walked_after_m: float = 0.0
+    moved_last_s_m: float | None = None  # base displacement over the last second observed
     rejoined: bool | None = None
     rejoin_s: float | None = None
     heartbeat_ms: float | None = None
@@ -143,7 +144,10 @@ def run_fault(service: str, fault: str, scenario: str, after_s: float, observe_s
             mp.signal(signal.SIGSTOP)
         end = watch.inject_t + observe_s
         resumed = False
+        x_last: tuple[float, float] | None = None
         while time.monotonic() < end:
+            if x_last is None and watch.pose is not None and time.monotonic() >= end - 1.0:
+                x_last = (watch.pose.x_m, watch.pose.y_m)
             if fault == "stop" and not resumed and time.monotonic() - watch.inject_t >= STOP_HOLD_S:
                 mp.signal(signal.SIGCONT)
                 resumed = True
@@ -154,6 +158,8 @@ def run_fault(service: str, fault: str, scenario: str, after_s: float, observe_s
         p = watch.pose
         if p is not None:
             res.walked_after_m = math.hypot(p.x_m - x0[0], p.y_m - x0[1])
+            if x_last is not None:
+                res.moved_last_s_m = math.hypot(p.x_m - x_last[0], p.y_m - x_last[1])
             res.goal_reached = math.hypot(p.x_m - goal[0], p.y_m - goal[1]) <= scen.robot.goal_tolerance_m
     finally:
         bus.close()

@@ -29,7 +29,10 @@ def test_fault_is_detected_and_robot_stays_up(tmp_path, service, fault, detector
     assert r.detected_by in detectors, r
     assert not r.fell, r
     if service == "mpc":
-        assert r.walked_after_m < 1.0, r  # came to a stop instead of walking on blind
+        # came to a stop instead of walking on blind: from ~0.7 m/s the step in progress, the
+        # pending command's step and the deceleration take ~1 m; the last second is standing
+        assert r.walked_after_m < 1.6, r
+        assert r.moved_last_s_m is not None and r.moved_last_s_m < 0.1, r
     if service == "planner":
         assert r.walked_after_m > 0.3, r  # kept walking toward the goal (MPC fallback)
     if service == "recorder":
