@@ -23,8 +23,11 @@
 -->
 <mujoco model="digit_serial">
   <compiler angle="radian" autolimits="true"/>
+  <!-- impratio 10: MuJoCo's soft friction lets a sole creep under any sustained tangential force
+       below the friction limit (0.2 mm/s at 1 N with impratio 1: standing feet slid apart); ten
+       times stiffer friction than normal impedance stops that, as on a real floor -->
   <option timestep="0.0005" integrator="implicitfast" gravity="0 0 -9.81" cone="pyramidal" solver="Newton"
-          iterations="50" ls_iterations="20"/>
+          iterations="50" ls_iterations="20" impratio="10"/>
 
   <default>
     <joint damping="1" armature="0.1205"/>

@@ -84,6 +84,14 @@ class QpConfig:
     posture: TaskGains = TaskGains(25.0, 10.0, 0.01)
     torque_regularization: float = 1e-4
     force_regularization: float = 1e-5
+    #: Double support: how the net tangential force splits between the feet is free. The torque
+    #: regularisation alone picks leg-aligned "A-frame" forces that push the soles apart (17 N each
+    #: at a 0.4 m stance); the friction holds them, but the stance is then one slip away from
+    #: widening, and a wider stance pushes harder (in MuJoCo, whose friction creeps below the
+    #: limit: 0.41 -> 0.72 m in a minute of standing, then a fall on the next start). This weight on
+    #: the feet's internal force, ||f_L,xy - f_R,xy||^2 and (m_z,L - m_z,R)^2, keeps it near zero and
+    #: leaves the net force (the CoM task's) free.
+    internal_force_weight: float = 1e-1
     qdd_regularization: float = 1e-6
     friction_coefficient: float = 0.6
     cop_half_length_m: float = 0.02  # CoP box +/- 2 cm x +/- 1 cm (sec. 6)

@@ -75,6 +75,21 @@ class _ContactProblem:
         self.c = np.zeros(self.nx)
         self.reg = np.full(self.nx, cfg.qdd_regularization)
         self.reg[nv:] = cfg.force_regularization
+        # double support: w ||f_L,t - f_R,t||^2 over f_x, f_y, m_z (sole frames; the feet are near
+        # parallel when standing), added to P as fixed entries
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
+        if n_contacts == 2:
+            w = cfg.internal_force_weight
+            for i in (0, 1, 5):
+                a, b = nv + i, nv + 6 + i
+                rows += [a, b, a, b]
+                cols += [a, b, b, a]
+                vals += [w, w, -w, -w]
+        self.internal_rows = np.array(rows, dtype=int)
+        self.internal_cols = np.array(cols, dtype=int)
+        self.internal_vals = np.array(vals)
         # equalities: 6 base rows + 6 per contact
         self.n_eq = 6 + 6 * n_contacts
         self.A_eq = np.zeros((self.n_eq, self.nx), order="F")
@@ -200,6 +215,8 @@ class WholeBodyQP:
         np.multiply(b, sw, out=prob.bw)
         np.matmul(prob.Aw.T, prob.Aw, out=prob.P)
         prob.P.flat[:: prob.nx + 1] += prob.reg
+        if len(prob.internal_vals):
+            prob.P[prob.internal_rows, prob.internal_cols] += prob.internal_vals
         np.matmul(prob.bw, prob.Aw, out=prob.c)
         np.negative(prob.c, out=prob.c)
         # ---- equalities ----

@@ -135,3 +135,50 @@ def test_reset_mid_walk_then_stands_in_a_new_world():
         assert_standing(sim)
     assert ctrl.status.mode == 0 and ctrl.status.step_count == 0
     assert np.linalg.norm(sim.com()[:2]) < 0.05
+
+
+@pytest.mark.slow
+def test_parks_a_minute_then_turns_back():
+    """Arrive turning, stand a minute, then walk off towards a goal behind (the soak's goal cycle).
+
+    The soak's robot fell here in every hour run: standing, the soles crept apart (0.41 -> 0.72 m
+    in a minute, MuJoCo's soft friction under the QP's leg-aligned internal force), and the first
+    turning steps out of that stance fell. The stance must hold to 1 cm, and the turn back must
+    not fall.
+    """
+    from services.wbc.controller import WalkingController
+    from services.wbc.lockstep import LockstepSim, walking_tick
+    from tests.wbc.helpers import assert_standing
+
+    ctrl = WalkingController(CFG)
+    ctrl.configure()
+    sim = LockstepSim()
+    d15 = math.radians(15.0)
+    arrive = [(0.4, d15)] * 4 + [(0.4, 0.0)] * 6  # a 60 deg turn on the way in
+    leave = [(0.6, d15)] * 12 + [(0.6, 0.0)] * 4  # 180 deg back, accelerating
+    sent = -1
+    stance_at: dict[str, float] = {}
+
+    def width() -> float:
+        feet = ctrl.dyn.foot_pos
+        return float(np.linalg.norm(feet[0, :2] - feet[1, :2]))
+
+    def run(seconds: float, schedule: list[tuple[float, float]]) -> None:
+        nonlocal sent
+        for _ in range(int(round(seconds / sim.control_dt))):
+            if schedule and ctrl.status.step_count != sent:
+                ctrl.set_step_command(*schedule.pop(0))
+                sent = ctrl.status.step_count
+            sim.step(walking_tick(ctrl, sim))
+            assert_standing(sim)
+
+    run(0.5 + 0.4 * len(arrive) + 3.0, list(arrive))  # walk in, then stand after the command timeout
+    assert ctrl.status.mode == 0
+    stance_at["start"] = width()
+    heading_in = ctrl.heading_des
+    run(60.0, [])
+    stance_at["end"] = width()
+    assert abs(stance_at["end"] - stance_at["start"]) < 0.01, stance_at
+    run(0.4 * (len(leave) + 4), list(leave))
+    turned = math.degrees(math.remainder(ctrl.heading_des - heading_in, 2 * math.pi))
+    assert abs(abs(turned) - 180.0) < 5.0, turned
