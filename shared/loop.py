@@ -173,6 +173,41 @@ def promote_current_thread(priority: int) -> bool:
         return False
 
 
+class GcPauses:
+    """Garbage collections per generation and the longest pause of each (via ``gc.callbacks``).
+
+    A collection stops every thread of the process (it holds the GIL): a real-time service
+    reports them so a latency spike can be told apart from a scheduling one.
+    """
+
+    def __init__(self) -> None:
+        self.count = [0, 0, 0]
+        self.max_pause_us = [0.0, 0.0, 0.0]
+        self._t0 = 0
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t0 = time.perf_counter_ns()
+            return
+        g = info.get("generation", 0)
+        self.count[g] += 1
+        pause = (time.perf_counter_ns() - self._t0) / 1e3
+        if pause > self.max_pause_us[g]:
+            self.max_pause_us[g] = pause
+
+    def counters(self) -> dict[str, int]:
+        out = {}
+        for g in range(3):
+            out[f"gc_collections_g{g}"] = self.count[g]
+            out[f"gc_max_pause_us_g{g}"] = int(self.max_pause_us[g])
+        return out
+
+    def close(self) -> None:
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
+
+
 def quiet_gc() -> None:
     """Collect once, then freeze start-up objects so no full collection (25-40 ms) hits the loop."""
     gc.collect()

@@ -31,6 +31,7 @@ from shared.health import HEARTBEAT_PERIOD_S
 from shared.loop import (
     CycleStats,
     FixedRateLoop,
+    GcPauses,
     LatencyWindow,
     promote_current_thread,
     promote_other_threads,
@@ -62,9 +63,11 @@ class Service:
         self._stop = threading.Event()
         self._loop: FixedRateLoop | None = None
         self._diag_pub = bus.publisher(topics.diagnostics(self.name))
-        self._event_pub = bus.publisher(topics.events(self.name))
+        # a real-time loop's events must not wait on a congested subscriber (DeferredSender)
+        self._event_pub = bus.publisher(topics.events(self.name), deferred=realtime)
         self._heartbeat_pub = bus.publisher(topics.heartbeat(self.name))
         self._process = psutil.Process()
+        self.gc_pauses = GcPauses()
         self.latencies: list[LatencyWindow] = []  # end-to-end latencies this service measures
         self.diag_period_s = 1.0
 
@@ -109,10 +112,14 @@ class Service:
         d.rss_mb = self._process.memory_info().rss / 2**20
         merged = self.counters.as_dict()
         merged.update(self.extra_counters())
+        merged.update(self.gc_pauses.counters())
         prefix = len(self.bus.namespace) + 1
         for pub in self.bus.publishers:
             # messages put so far per key: the soak test compares them with what was recorded
             merged[f"sent:{pub.key[prefix:]}"] = merged.get(f"sent:{pub.key[prefix:]}", 0) + pub.sent
+            if pub.deferred_dropped:
+                name = f"deferred_dropped:{pub.key[prefix:]}"
+                merged[name] = merged.get(name, 0) + pub.deferred_dropped
         for k, v in sorted(merged.items()):
             d.counters.add(name=k, value=int(v))
         for lat in self.latencies:
@@ -193,6 +200,7 @@ class Service:
             beat.join(timeout=1.0)  # its last heartbeat is in the final sent counts
             if self.close_inputs_on_stop:
                 self.bus.close_subscribers()  # no callback may publish after the final counts
+            self.bus.sender.flush(0.5)  # deferred puts are in the final sent counts
             try:
                 self._diag_pub.publish(self.diagnostics())
             except Exception:  # noqa: BLE001

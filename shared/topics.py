@@ -62,6 +62,33 @@ def heartbeat(service: str) -> Topic:
     return Topic(f"health/{service}", msgs.Heartbeat, QoS.HEALTH)
 
 
+_FIXED = (
+    ROBOT_STATE,
+    JOINT_COMMAND,
+    BASE_POSE,
+    CROWD,
+    GAIT,
+    GOAL,
+    PATH,
+    STEP_COMMAND,
+    CLOCK,
+    SCENE,
+    PLAN_SCENE,
+    TRANSFORMS,
+)
+_PER_SERVICE = {"diag": diagnostics, "events": events, "health": heartbeat}
+
+
+def topic_of(relative_key: str) -> Topic | None:
+    """The Topic of a relative key (``state/robot``, ``diag/sim``, ...), None if unknown."""
+    for t in _FIXED:
+        if t.key == relative_key:
+            return t
+    head, _, svc = relative_key.partition("/")
+    make = _PER_SERVICE.get(head)
+    return make(svc) if make is not None and svc and "/" not in svc else None
+
+
 def liveliness_key(service: str) -> str:
     """Relative key of a service's liveliness token."""
     return f"alive/{service}"

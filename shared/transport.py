@@ -15,6 +15,7 @@ thread wake-up per message (see ARCHITECTURE.md figures).
 
 from __future__ import annotations
 
+import collections
 import itertools
 import json
 import math
@@ -217,12 +218,96 @@ def finite_checker(cls: type[Message]) -> Callable[[Message], bool]:
     return _CHECKERS[name]
 
 
+DEFERRED_SENDER_PRIORITY = 30  # SCHED_FIFO of a real-time process's sender thread: below its loops
+DEFERRED_CAPACITY = 4096  # payloads waiting in one Bus's sender; beyond this they are dropped and counted
+
+
+class DeferredSender:
+    """Sends deferred publishers' payloads from one thread per Bus, so a real-time loop never waits.
+
+    A BLOCK-class put waits while a subscriber's link is congested (a starved or stopped recorder
+    or viewer; after 5 s Zenoh closes the link). Called from a 1 kHz loop that stalled the sim and
+    the WBC for 40-120 ms at a time (measured: state -> command p99 45-80 ms in the demo). Here the
+    loop only serialises and appends to a deque; the wait, if any, happens on this thread. When the
+    deque is full the payload is dropped and counted on its publisher (``deferred_dropped``).
+    """
+
+    def __init__(self, capacity: int = DEFERRED_CAPACITY) -> None:
+        self.capacity = capacity
+        self._items: collections.deque[tuple[Publisher, bytes]] = collections.deque()
+        self._wake = threading.Event()
+        self._busy = False  # a payload is between popleft and put
+        self._closing = False
+        self._thread: threading.Thread | None = None
+        self._start_lock = threading.Lock()
+
+    def submit(self, pub: Publisher, payload: bytes) -> bool:
+        if self._closing or len(self._items) >= self.capacity:
+            return False
+        if self._thread is None:
+            self._start()
+        self._items.append((pub, payload))
+        self._wake.set()
+        return True
+
+    def _start(self) -> None:
+        with self._start_lock:
+            if self._thread is None:
+                # created by the first publishing thread: it inherits that thread's scheduling
+                self._thread = threading.Thread(target=self._run, name="bus-deferred", daemon=True)
+                self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            if os.sched_getscheduler(0) == os.SCHED_FIFO:  # inherited from a real-time loop: go below it
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(DEFERRED_SENDER_PRIORITY))
+        except (OSError, AttributeError):
+            pass
+        items, wake = self._items, self._wake
+        while True:
+            wake.wait()
+            wake.clear()
+            while items:
+                self._busy = True
+                pub, payload = items.popleft()
+                try:
+                    pub._pub.put(payload)
+                    pub.sent += 1
+                except Exception:  # noqa: BLE001 - a closed session on shutdown; count, go on
+                    pub.deferred_dropped += 1
+                self._busy = False
+            if self._closing and not items:
+                return
+
+    def flush(self, timeout_s: float = 1.0) -> bool:
+        """Wait until everything submitted so far was put (True) or ``timeout_s`` passed."""
+        deadline = time.monotonic() + timeout_s
+        while self._items or self._busy:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.001)
+        return True
+
+    def close(self, timeout_s: float = 1.0) -> None:
+        self._closing = True
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+
+
 class Publisher(Generic[M]):
-    """Typed publisher; ``publish`` fills the header and returns its stamp_ns."""
+    """Typed publisher; ``publish`` fills the header and returns its stamp_ns.
 
-    __slots__ = ("_pub", "_seq", "_source", "_has_header", "key", "topic", "sent")
+    With a ``sender`` (``Bus.publisher(..., deferred=True)``) the put happens on the Bus's
+    DeferredSender thread: for BLOCK-class topics published from real-time loops. ``sent`` counts
+    puts done, ``deferred_dropped`` payloads the full sender refused.
+    """
 
-    def __init__(self, session: zenoh.Session, key: str, topic: Topic, source: str) -> None:
+    __slots__ = ("_pub", "_seq", "_source", "_has_header", "_sender", "key", "topic", "sent", "deferred_dropped")
+
+    def __init__(
+        self, session: zenoh.Session, key: str, topic: Topic, source: str, sender: DeferredSender | None = None
+    ) -> None:
         qos = topic.qos
         self._pub = session.declare_publisher(
             key,
@@ -234,9 +319,11 @@ class Publisher(Generic[M]):
         self._seq = 0
         self._source = source
         self._has_header = msgs.has_header(topic.msg_type)
+        self._sender = sender
         self.key = key
         self.topic = topic
         self.sent = 0
+        self.deferred_dropped = 0
 
     def publish(
         self,
@@ -265,6 +352,10 @@ class Publisher(Generic[M]):
                 h.cause_seq = cause.seq
             if plan is not None:
                 h.plan_stamp_ns = plan.stamp_ns
+        if self._sender is not None:
+            if not self._sender.submit(self, msg.SerializeToString()):
+                self.deferred_dropped += 1
+            return stamp
         self._pub.put(msg.SerializeToString())
         self.sent += 1
         return stamp
@@ -412,12 +503,15 @@ class Bus:
         self._closables: list[Any] = []
         self._token: zenoh.LivelinessToken | None = None
         self._lock = threading.Lock()
+        self.sender = DeferredSender()
 
     def key(self, relative: str) -> str:
         return f"{self.namespace}/{relative}"
 
-    def publisher(self, topic: Topic, *, key: str | None = None) -> Publisher:
-        pub = Publisher(self.session, key or self.key(topic.key), topic, self.name)
+    def publisher(self, topic: Topic, *, key: str | None = None, deferred: bool = False) -> Publisher:
+        """``deferred``: put from the Bus's sender thread (see DeferredSender), for BLOCK-class
+        topics published from a real-time loop."""
+        pub = Publisher(self.session, key or self.key(topic.key), topic, self.name, self.sender if deferred else None)
         self._closables.append(pub)
         self.publishers.append(pub)
         return pub
@@ -509,6 +603,7 @@ class Bus:
             self._closables = keep
 
     def close(self) -> None:
+        self.sender.close()  # what the loops published goes out before the publishers close
         with self._lock:
             for c in reversed(self._closables):
                 try:

@@ -92,9 +92,11 @@ class SimService(Service):
         self._scene_phase = SCENE_PUBLISH_PHASE % self._crowd_every
         self._max_ticks = round(cfg.max_sim_time_s * rate) if cfg.max_sim_time_s > 0 else 0
         self._state_pub = self.bus.publisher(topics.ROBOT_STATE)
-        self._pose_pub = self.bus.publisher(topics.BASE_POSE)
-        self._crowd_pub = self.bus.publisher(topics.CROWD)
-        self._scene_pub = self.bus.publisher(topics.SCENE)
+        # telemetry from the real-time loop: put on the Bus's sender thread (never waits here)
+        rt = self.realtime_requested
+        self._pose_pub = self.bus.publisher(topics.BASE_POSE, deferred=rt)
+        self._crowd_pub = self.bus.publisher(topics.CROWD, deferred=rt)
+        self._scene_pub = self.bus.publisher(topics.SCENE, deferred=rt)
         self._state = msgs.RobotState()
         self._pose = msgs.BasePose()
         self._crowd = msgs.CrowdState()

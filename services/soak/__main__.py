@@ -26,6 +26,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import zenoh  # noqa: E402
 
 from services.demo.episode import EpisodeSpec, build_launch, free_port  # noqa: E402
 from services.goal.__main__ import new_goal_id  # noqa: E402
@@ -49,6 +50,11 @@ class SoakResult:
     falls: int
     mcap_files: list[str]
     stalls: dict[str, int] = dataclasses.field(default_factory=dict)  # heartbeat-watchdog reports
+    # lost on BLOCK-class topics (must be 0) / on DROP-class ones (control: a late message is dropped
+    # by design, each one a sequence gap at its receivers)
+    lost_block: int = 0
+    lost_drop: int = 0
+    deferred_dropped: int = 0  # refused by a real-time publisher's full sender queue (counted at the source)
 
 
 def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quiet: bool = False) -> SoakResult:
@@ -126,8 +132,11 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, s
     ns = next((t.split("/")[0] for t in recorded), "")
     sent: Counter = Counter()
     publishers: dict[str, set] = defaultdict(set)
+    deferred_dropped = 0
     for svc, d in sorted(last_diag.items()):
         for c in d.counters:
+            if c.name.startswith("deferred_dropped:"):
+                deferred_dropped += c.value
             if c.name.startswith("sent:"):
                 rel = c.name[5:]
                 # a service's last diagnostics counts the ones sent before it, not itself
@@ -137,7 +146,7 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, s
         sent[rel] += n
         publishers[rel].add("soak")
     rows = []
-    lost_total = 0
+    lost_total = lost_block = lost_drop = 0
     not_recorded = RecorderConfig().exclude  # the stack's recorder runs with its defaults
     for rel in sorted(sent):
         if rel.startswith(not_recorded):
@@ -145,10 +154,17 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, s
         got = recorded.get(f"{ns}/{rel}", 0)
         lost = max(0, sent[rel] - got)
         lost_total += lost
+        topic = topics.topic_of(rel)
+        droppable = topic is not None and topic.qos.congestion_control == zenoh.CongestionControl.DROP
+        if droppable:
+            lost_drop += lost
+        else:
+            lost_block += lost
         rows.append(
             {
                 "service": "+".join(sorted(publishers[rel])),
                 "topic": rel,
+                "delivery": "drop" if droppable else "block",
                 "published": sent[rel],
                 "recorded": got,
                 "lost": lost,
@@ -171,7 +187,9 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, s
             rss[svc][f"{name}_after_warmup"] = float(np.median(w)) if len(w) else float(a[0, col])
             rss[svc][f"{name}_end"] = float(np.median(e))
     _plot(out / "soak.png", timeline)
-    res = SoakResult(seconds, rows, lost_total, rss, goals_sent, falls, files, stalls)
+    res = SoakResult(
+        seconds, rows, lost_total, rss, goals_sent, falls, files, stalls, lost_block, lost_drop, deferred_dropped
+    )
     (out / "soak.json").write_text(json.dumps(dataclasses.asdict(res), indent=2, default=float))
     return res
 
@@ -199,10 +217,16 @@ def _plot(path: Path, timeline) -> None:
 def print_report(res: SoakResult) -> None:
     mins = res.seconds / 60
     print(f"soak: {mins:.1f} min, {res.goals_sent} goals sent, falls {res.falls}, files {len(res.mcap_files)}")
-    print(f"{'publisher':12s} {'topic':22s} {'published':>10s} {'recorded':>10s} {'lost':>6s}")
+    print(f"{'publisher':12s} {'topic':22s} {'class':6s} {'published':>10s} {'recorded':>10s} {'lost':>6s}")
     for r in res.topics:
-        print(f"{r['service']:12s} {r['topic']:22s} {r['published']:10d} {r['recorded']:10d} {r['lost']:6d}")
-    print(f"lost in total: {res.lost_total}")
+        print(
+            f"{r['service']:12s} {r['topic']:22s} {r['delivery']:6s} {r['published']:10d} {r['recorded']:10d} "
+            f"{r['lost']:6d}"
+        )
+    print(
+        f"lost in total: {res.lost_total} (block-class {res.lost_block}, drop-class {res.lost_drop}); "
+        f"refused at real-time publishers: {res.deferred_dropped}"
+    )
     stalls = ", ".join(f"{k} {v}" for k, v in sorted(res.stalls.items())) or "none"
     print(f"stalls reported by the heartbeat watchdog: {stalls}")
     for svc, r in sorted(res.rss.items()):

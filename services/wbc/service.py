@@ -118,7 +118,9 @@ class WbcService(Service):
         self._step_cmd_forwarded_seq = 0
         self._last_tick = -1
         self.cmd_pub = self.bus.publisher(topics.JOINT_COMMAND)
-        self.gait_pub = self.bus.publisher(topics.GAIT)
+        # telemetry from the real-time loop: put on the Bus's sender thread (never waits here)
+        rt = self.realtime_requested
+        self.gait_pub = self.bus.publisher(topics.GAIT, deferred=rt)
         self.bus.subscribe(topics.STEP_COMMAND, self._on_step_command)
         self.bus.subscribe(topics.ROBOT_STATE, self._on_state)
 

@@ -183,3 +183,47 @@ def test_schema_of_parses_encodings():
     assert schema_of("application/protobuf;digitnav.RobotState") == "digitnav.RobotState"
     assert schema_of("application/octet-stream") is None
     assert schema_of("application/protobuf") is None
+
+
+def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint, namespace):
+    """A BLOCK-class put waits while a subscriber's link is congested (Zenoh closes the link after
+    5 s): from a 1 kHz loop that is a stalled robot. A deferred publisher hands the payload to the
+    Bus's sender thread instead; a full sender refuses and counts, and nothing accepted is lost."""
+    import os
+    import signal
+
+    code = (
+        "import sys; from shared import topics; from shared.transport import Bus; "
+        f"bus = Bus('slow', namespace={namespace!r}); n = [0]; "
+        "bus.subscribe(topics.CROWD, lambda m: n.__setitem__(0, n[0] + 1)); print('up', flush=True)\n"
+        "for line in sys.stdin: print(n[0], flush=True)"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    bus = Bus("rt", namespace=namespace)
+
+    def received() -> int:
+        proc.stdin.write("?\n")
+        proc.stdin.flush()
+        return int(proc.stdout.readline())
+
+    try:
+        assert proc.stdout.readline().strip() == "up"
+        pub = bus.publisher(topics.CROWD, deferred=True)
+        k = 250  # ~10 kB a message: a few thousand overflow the loopback buffers
+        msg = msgs.CrowdState(id=range(k), x_m=[1.0] * k, y_m=[2.0] * k, vx_mps=[0.1] * k, vy_mps=[0.2] * k)
+        msg.radius_m.extend([0.3] * k)
+        assert wait_for(lambda: (pub.publish(msg), received())[1] > 0, 5)  # matched
+        os.kill(proc.pid, signal.SIGSTOP)
+        n = 6000
+        for _ in range(n):
+            pub.publish(msg)  # returns at once: the sender, not this loop, waits on the link
+        assert pub.deferred_dropped > 0  # the sender was stuck on the stopped subscriber's link
+        assert pub.sent + len(bus.sender._items) + pub.deferred_dropped <= n + 100
+        os.kill(proc.pid, signal.SIGCONT)
+        assert bus.sender.flush(10.0)
+        assert wait_for(lambda: received() == pub.sent, 10), (received(), pub.sent)
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+        proc.kill()
+        proc.wait()
+        bus.close()
