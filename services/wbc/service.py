@@ -51,6 +51,12 @@ class WbcServiceSettings:
     step_command_timeout_s: float = 1.0
     budget_us: float = 600.0  # per-tick compute budget counted as a miss when exceeded
     stop_forward_min_mps: float = 0.05  # STOP commands are forwarded while the MPC plans faster than this
+    # Real time only (--realtime): a state older than this when its callback starts is skipped
+    # (counted): after a stall (this VM's host deschedules a vCPU for 25-180 ms) Zenoh delivers the
+    # backlog in order, and computing ~0.5 ms of control for each stale state, each answer too late
+    # for its tick, stretched a 50 ms outage by another 25 ms of late commands. 0 = off (needed
+    # when sim and WBC do not share CLOCK_MONOTONIC, i.e. run on different hosts).
+    max_state_age_s: float = 0.002
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +104,8 @@ class WbcService(Service):
 
     def configure(self) -> None:
         self.controller.configure()
+        age = self.config.service.max_state_age_s
+        self._max_state_age_ns = int(age * 1e9) if (self.realtime_requested and age > 0) else 0
         nj = rm.NUM_JOINTS
         self._q = np.zeros(nj)
         self._dq = np.zeros(nj)
@@ -147,10 +155,13 @@ class WbcService(Service):
         ):
             self.counters.inc("state_bad_shape")
             return False
-        missed = self.stats.gap_missed(t0)
         if state.tick < self._last_tick:
             self._on_sim_restart()
         self._last_tick = state.tick
+        if self._max_state_age_ns and t0 - state.header.stamp_ns > self._max_state_age_ns:
+            self.counters.inc("state_stale_skipped")
+            return True
+        missed = self.stats.gap_missed(t0)
         self._q[:] = state.joint_position_rad
         self._dq[:] = state.joint_velocity_radps
         self._pos[:] = state.gt_base_position_m

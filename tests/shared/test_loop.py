@@ -9,17 +9,37 @@ import numpy as np
 from shared.loop import CycleStats, FixedRateLoop
 
 
+class _FakeClock:
+    """Monotonic ns that advance 1 us per reading, plus what the step under test "costs": the
+    loop's timing logic is checked without depending on how this VM schedules the test (its host
+    deschedules busy vCPUs for 25-180 ms, which made a wall-clock version of this test flaky)."""
+
+    def __init__(self) -> None:
+        self.t = 1_000_000_000
+
+    def __call__(self) -> int:
+        self.t += 1_000
+        return self.t
+
+
 def test_fixed_rate_loop_does_not_drift():
+    clock = _FakeClock()
     starts = []
-    loop = FixedRateLoop(200.0, lambda k, t: starts.append((k, t, time.monotonic_ns())))
+
+    def step(k, t):
+        starts.append((k, t, clock.t))
+        clock.t += 2_000_000  # each step costs 2 ms of a 5 ms period
+
+    loop = FixedRateLoop(200.0, step, clock=clock)
     loop.run(max_ticks=100)
     ks = [k for k, _, _ in starts]
     assert ks == list(range(100))
     # scheduled times are exact multiples of the period
     assert np.allclose([t for _, t, _ in starts], np.arange(100) / 200.0)
-    # wall-clock span of 99 periods: 0.495 s; sleeping a period after each step would drift by the step cost
+    # 99 periods between the first and the last start: 0.495 s; sleeping a period after each step
+    # would drift by the 2 ms step cost each time (0.693 s)
     span = (starts[-1][2] - starts[0][2]) / 1e9
-    assert abs(span - 0.495) < 0.02
+    assert abs(span - 0.495) < 1e-4
     assert loop.stats.cycles == 100
 
 
