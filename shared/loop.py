@@ -177,7 +177,8 @@ class GcPauses:
     """Garbage collections per generation and the longest pause of each (via ``gc.callbacks``).
 
     A collection stops every thread of the process (it holds the GIL): a real-time service
-    reports them so a latency spike can be told apart from a scheduling one.
+    reports them so a latency spike can be told apart from a scheduling one. Collections are per
+    process, so there is one instance per process (``gc_pauses()``).
     """
 
     def __init__(self) -> None:
@@ -203,9 +204,16 @@ class GcPauses:
             out[f"gc_max_pause_us_g{g}"] = int(self.max_pause_us[g])
         return out
 
-    def close(self) -> None:
-        if self._on_gc in gc.callbacks:
-            gc.callbacks.remove(self._on_gc)
+
+_GC_PAUSES: GcPauses | None = None
+
+
+def gc_pauses() -> GcPauses:
+    """This process's GcPauses (its gc callback is installed once, whatever creates Services)."""
+    global _GC_PAUSES
+    if _GC_PAUSES is None:
+        _GC_PAUSES = GcPauses()
+    return _GC_PAUSES
 
 
 def quiet_gc() -> None:

@@ -31,8 +31,8 @@ from shared.health import HEARTBEAT_PERIOD_S
 from shared.loop import (
     CycleStats,
     FixedRateLoop,
-    GcPauses,
     LatencyWindow,
+    gc_pauses,
     promote_current_thread,
     promote_other_threads,
     quiet_gc,
@@ -67,7 +67,7 @@ class Service:
         self._event_pub = bus.publisher(topics.events(self.name), deferred=realtime)
         self._heartbeat_pub = bus.publisher(topics.heartbeat(self.name))
         self._process = psutil.Process()
-        self.gc_pauses = GcPauses()
+        self.gc_pauses = gc_pauses()
         self.latencies: list[LatencyWindow] = []  # end-to-end latencies this service measures
         self.diag_period_s = 1.0
 

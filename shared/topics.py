@@ -62,28 +62,21 @@ def heartbeat(service: str) -> Topic:
     return Topic(f"health/{service}", msgs.Heartbeat, QoS.HEALTH)
 
 
-_FIXED = (
-    ROBOT_STATE,
-    JOINT_COMMAND,
-    BASE_POSE,
-    CROWD,
-    GAIT,
-    GOAL,
-    PATH,
-    STEP_COMMAND,
-    CLOCK,
-    SCENE,
-    PLAN_SCENE,
-    TRANSFORMS,
-)
+# the module's fixed topics by key (the constants above; per-service families are functions)
+_BY_KEY = {t.key: t for t in list(globals().values()) if isinstance(t, Topic)}
 _PER_SERVICE = {"diag": diagnostics, "events": events, "health": heartbeat}
+
+
+def registered(relative_key: str) -> Topic | None:
+    """The fixed topic (a constant of this module) with this relative key, None if there is none."""
+    return _BY_KEY.get(relative_key)
 
 
 def topic_of(relative_key: str) -> Topic | None:
     """The Topic of a relative key (``state/robot``, ``diag/sim``, ...), None if unknown."""
-    for t in _FIXED:
-        if t.key == relative_key:
-            return t
+    t = _BY_KEY.get(relative_key)
+    if t is not None:
+        return t
     head, _, svc = relative_key.partition("/")
     make = _PER_SERVICE.get(head)
     return make(svc) if make is not None and svc and "/" not in svc else None

@@ -226,10 +226,10 @@ class DeferredSender:
     """Sends deferred publishers' payloads from one thread per Bus, so a real-time loop never waits.
 
     A BLOCK-class put waits while a subscriber's link is congested (a starved or stopped recorder
-    or viewer; after 5 s Zenoh closes the link). Called from a 1 kHz loop that stalled the sim and
-    the WBC for 40-120 ms at a time (measured: state -> command p99 45-80 ms in the demo). Here the
-    loop only serialises and appends to a deque; the wait, if any, happens on this thread. When the
-    deque is full the payload is dropped and counted on its publisher (``deferred_dropped``).
+    or viewer): measured 5 s for a SIGSTOPped subscriber, after which Zenoh closes the link. From a
+    1 kHz loop that is a stalled robot. Here the loop only serialises and appends to a deque; the
+    wait, if any, happens on this thread. When the deque is full the payload is dropped and counted
+    on its publisher (``deferred_dropped``).
     """
 
     def __init__(self, capacity: int = DEFERRED_CAPACITY) -> None:
@@ -352,12 +352,12 @@ class Publisher(Generic[M]):
                 h.cause_seq = cause.seq
             if plan is not None:
                 h.plan_stamp_ns = plan.stamp_ns
-        if self._sender is not None:
-            if not self._sender.submit(self, msg.SerializeToString()):
-                self.deferred_dropped += 1
-            return stamp
-        self._pub.put(msg.SerializeToString())
-        self.sent += 1
+        payload = msg.SerializeToString()
+        if self._sender is None:
+            self._pub.put(payload)
+            self.sent += 1
+        elif not self._sender.submit(self, payload):
+            self.deferred_dropped += 1
         return stamp
 
     def put_bytes(self, payload: bytes) -> None:

@@ -26,7 +26,6 @@ from google.protobuf.message import DecodeError
 from services.latency.config import ChainConfig, LatencyConfig
 from shared import msgs, topics
 from shared.mcap_io import header_of
-from shared.topics import Topic
 from shared.transport import finite_checker, schema_of
 
 PERCENTILES = (50.0, 90.0, 99.0, 99.9)
@@ -41,10 +40,8 @@ class Observation(NamedTuple):
 
 
 def known_schema(relative_key: str) -> str | None:
-    for value in vars(topics).values():
-        if isinstance(value, Topic) and value.key == relative_key:
-            return value.schema
-    return None
+    topic = topics.registered(relative_key)
+    return topic.schema if topic is not None else None
 
 
 def stats_us(values_ns: np.ndarray | list[int]) -> dict[str, Any]:

@@ -24,7 +24,6 @@ from services.replay.player import Player, PlayOptions
 from shared import msgs, topics
 from shared.mcap_io import McapFile, McapReadError, zenoh_encoding_of
 from shared.service import Service
-from shared.topics import Topic
 from shared.transport import Bus
 from shared.transport_qos import QoS
 
@@ -35,9 +34,9 @@ WAIT_FOR_SUBSCRIBERS_S = 1.0
 
 def qos_for(relative_key: str) -> QoS:
     """The QoS of a registered topic (by key below the namespace), TELEMETRY for anything else."""
-    for value in vars(topics).values():
-        if isinstance(value, Topic) and value.key == relative_key:
-            return value.qos
+    topic = topics.registered(relative_key)
+    if topic is not None:
+        return topic.qos
     if relative_key.startswith("events/"):
         return QoS.EVENTS
     return QoS.TELEMETRY
