@@ -98,7 +98,9 @@ class BagClock:
 
     Sim time comes from the headers being replayed (the most recent non-zero
     ``sim_time_s``, advanced by bag time since), else bag seconds since the
-    start of the recording.
+    start of the recording. It never goes back within a segment: bag time is the
+    recorder's receive time, which jitters against the sim's own time (a message
+    logged 5 ms late moved the extrapolated clock back by 5 ms), so it holds instead.
     """
 
     def __init__(self, bag_origin_ns: int) -> None:
@@ -109,12 +111,14 @@ class BagClock:
         self._rate = 1.0
         self._sim_s = 0.0
         self._sim_bag_ns = 0
+        self._last_sim_s = -math.inf  # the last sim time handed out in this segment
         self.running = False
 
     def start_segment(self, bag_ns: int, wall_ns: int, rate: float) -> None:
         with self._lock:
             self._seg_bag_ns, self._seg_wall_ns, self._rate = bag_ns, wall_ns, rate
             self._sim_bag_ns = 0
+            self._last_sim_s = -math.inf  # a seek or loop may legitimately go back
             self.running = True
 
     def saw(self, bag_ns: int, sim_time_s: float) -> None:
@@ -128,9 +132,11 @@ class BagClock:
     def sim_time_s(self, wall_ns: int) -> float:
         bag = self.bag_now_ns(wall_ns)
         sim_s, at = self._sim_s, self._sim_bag_ns
-        if at:
-            return sim_s + max(0, bag - at) / 1e9
-        return (bag - self.bag_origin_ns) / 1e9
+        now_s = sim_s + max(0, bag - at) / 1e9 if at else (bag - self.bag_origin_ns) / 1e9
+        if now_s < self._last_sim_s:
+            now_s = self._last_sim_s
+        self._last_sim_s = now_s
+        return now_s
 
     @property
     def rate(self) -> float:

@@ -142,3 +142,20 @@ def test_options_validated() -> None:
     for bad in ({"rate": 0.0}, {"rate": float("nan")}, {"start_offset_s": -1.0}, {"duration_s": 0.0}):
         with pytest.raises(ValueError):
             dataclasses.replace(PlayOptions(), **bad).validate()
+
+
+def test_bag_clock_never_goes_back_within_a_segment():
+    from services.replay.player import BagClock
+
+    origin = 1_000_000_000
+    clock = BagClock(origin)
+    clock.start_segment(origin, 0, 1.0)  # wall ns 0 = bag origin, rate 1
+    clock.saw(origin, 1.000)
+    assert clock.sim_time_s(10_000_000) == pytest.approx(1.010)
+    # a message the recorder logged late: bag time 12 ms, but only 7 ms of sim time later
+    clock.saw(origin + 12_000_000, 1.007)
+    assert clock.sim_time_s(12_000_000) == pytest.approx(1.010)  # held, not 1.007
+    assert clock.sim_time_s(20_000_000) == pytest.approx(1.015)  # and runs on from the new pair
+    clock.start_segment(origin, 30_000_000, 1.0)  # a seek back: a new segment may go back
+    clock.saw(origin, 1.000)
+    assert clock.sim_time_s(30_000_000) == pytest.approx(1.000)
