@@ -121,7 +121,9 @@ def test_lockstep_free_runs_into_damping_when_the_controller_stops(router_endpoi
             stopped_at = svc.core.tick
             assert wait_for(lambda: svc.core.damping_active, 3.0)  # 0.1 s wait, then 20 free-run ticks
             assert svc.free_run_ticks >= 20 and svc.core.missed_commands >= 20
-            assert svc.core.tick > stopped_at + 20
+            # damping starts on the 20th tick without a command: exactly +20 when the last command
+            # was the one for the tick read as stopped_at (a '>' here failed on that, 234 vs 214)
+            assert svc.core.tick >= stopped_at + 20
             responder.enabled = True
             assert wait_for(lambda: not svc.core.damping_active, 3.0)
             assert wait_for(lambda: svc.stats.cycles > 0 and not svc._free_run, 3.0)
