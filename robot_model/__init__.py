@@ -197,7 +197,12 @@ def state_to_pin(
     q_out[3:6] = base_quat_wxyz[1:4]
     q_out[6] = base_quat_wxyz[0]
     q_out[7:] = q_joint
-    rot = quat_wxyz_to_rotation(base_quat_wxyz)
-    v_out[0:3] = rot.T @ base_linvel_world
+    # v_lin(body) = R' v_lin(world), written out in scalars: at 1 kHz a rotation matrix built as an
+    # array costs more than the arithmetic (robot_model.quat_wxyz_to_rotation is the same R)
+    w, x, y, z = base_quat_wxyz.tolist()
+    a, b, c = base_linvel_world.tolist()
+    v_out[0] = (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c
+    v_out[1] = 2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c
+    v_out[2] = 2 * (x * z + w * y) * a + 2 * (y * z - w * x) * b + (1 - 2 * (x * x + y * y)) * c
     v_out[3:6] = base_angvel_body
     v_out[6:] = dq_joint

@@ -132,6 +132,11 @@ def main(argv: list[str] | None = None) -> int:
             f"state->joint command as the sim sees it (command arrival - state stamp, last {sim_lat['window']}): "
             f"p50 {sim_lat['p50_us']:.0f} us, p99 {sim_lat['p99_us']:.0f} us, max {sim_lat['max_us']:.0f} us"
         )
+    if result.cpu_vcpu:
+        parts = ", ".join(f"{k} {v:.2f}" for k, v in result.cpu_vcpu.items() if k != "total")
+        print(f"CPU (vCPU, first pose to end): total {result.cpu_vcpu['total']:.2f} = {parts}")
+    for why in result.degradation:
+        print(f"degraded         : {why}")
     print(f"episode plot     : {png}")
     print(f"MCAP log         : {result.mcap or '-'}")
     print(f"wall time        : {time.monotonic() - t0:.1f} s")

@@ -120,6 +120,11 @@ class EpisodeResult:
     torque_saturation: float = 0.0
     infeasible_plans: int = 0
     loop: dict = dataclasses.field(default_factory=dict)  # service -> runtime/period stats (us)
+    #: CPU share per process (vCPU = CPU seconds / wall seconds) from the first robot pose to the end;
+    #: "launcher" is the process running the episode (launcher + monitor), "total" their sum
+    cpu_vcpu: dict = dataclasses.field(default_factory=dict)
+    #: why the robot did not get there, from the services' own counters (empty on success)
+    degradation: list = dataclasses.field(default_factory=list)
     mcap: str = ""
     log_dir: str = ""
     error: str = ""
@@ -353,6 +358,7 @@ def run_episode(
     bus: Bus | None = None
     error = ""
     stop_requested = threading.Event()
+    cpu_share: dict[str, float] = {}
     previous = {}
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -363,7 +369,11 @@ def run_episode(
         monitor = EpisodeMonitor(bus, goal, tol)
         deadline_wall = wall0 + spec.wall_timeout_s
 
+        cpu0: list = []  # (wall, per-process CPU seconds) at the first robot pose
+
         def finished() -> bool:
+            if not cpu0 and monitor.t_start is not None:
+                cpu0.append((time.monotonic(), launcher.cpu_seconds()))
             if monitor.done.is_set() or stop_requested.is_set():
                 return True
             if monitor.t_goal is not None and monitor.t_last - monitor.t_goal >= spec.linger_s:
@@ -373,6 +383,8 @@ def run_episode(
             return monitor.elapsed() >= spec.time_limit_s or time.monotonic() > deadline_wall
 
         launcher.run(until=finished)
+        if cpu0:
+            cpu_share = cpu_share_between(cpu0[0], (time.monotonic(), launcher.cpu_seconds()))
     except RuntimeError as exc:
         error = str(exc)
     finally:
@@ -389,6 +401,7 @@ def run_episode(
     else:
         result = monitor.result(spec, tuple(robot.start_m))
     result.error = error
+    result.cpu_vcpu = cpu_share
     result.wall_time_s = time.monotonic() - wall0
     result.log_dir = str(out_dir)
     mcaps = sorted(out_dir.glob("*.mcap"))
@@ -397,6 +410,15 @@ def run_episode(
     if getattr(monitor, "robot_xy", None):
         save_trace(monitor, out_dir / "trace.npz")
     return result, monitor
+
+
+def cpu_share_between(a: tuple[float, dict[str, float]], b: tuple[float, dict[str, float]]) -> dict[str, float]:
+    """vCPU per process between two ``(wall, Launcher.cpu_seconds())`` snapshots, plus "total"."""
+    wall = max(b[0] - a[0], 1e-9)
+    share = {name: (b[1][name] - a[1][name]) / wall for name in b[1] if name in a[1]}
+    share = dict(sorted(share.items(), key=lambda kv: -kv[1]))
+    share["total"] = sum(share.values())
+    return share
 
 
 def save_trace(monitor: EpisodeMonitor, path: Path) -> None:

@@ -23,6 +23,8 @@ import threading
 import time
 from pathlib import Path
 
+import psutil
+
 from services.launch.spec import LaunchSpec, ServiceSpec
 from shared import msgs, topics
 from shared.health import HealthMonitor
@@ -241,6 +243,21 @@ class Launcher:
             if mp.spec.name == name:
                 return mp
         raise KeyError(name)
+
+    def cpu_seconds(self) -> dict[str, float]:
+        """CPU time (user + system, s, all threads) each running service has used so far, and this
+        launching process's own ("launcher": supervision plus whatever else runs in it)."""
+        out: dict[str, float] = {}
+        for mp in self.procs:
+            if mp.running() and mp.pid is not None:
+                try:
+                    t = psutil.Process(mp.pid).cpu_times()
+                except psutil.Error:
+                    continue
+                out[mp.spec.name] = t.user + t.system
+        own = psutil.Process().cpu_times()
+        out["launcher"] = own.user + own.system
+        return out
 
     def run(self, duration_s: float | None = None, until=None) -> None:
         """Supervise until Ctrl-C, ``duration_s`` or ``until()`` returns True."""

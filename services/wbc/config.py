@@ -109,10 +109,67 @@ class QpConfig:
 
 
 @dataclass(frozen=True)
+class OutputGains:
+    """Slotine-Li gains of one controlled output (passivity.py): reference velocity
+    yd_r = yd_d - lam * e, damping force -kd * m * s with m the output's inertia at the stand pose.
+    Closed loop (ideal): e'' + (lam + kd) e' + lam kd e = 0, i.e. the QP's PD kp = lam kd, kd = lam + kd."""
+
+    lam: float  # 1/s
+    kd: float  # 1/s (damping per unit of the output's inertia)
+
+
+@dataclass(frozen=True)
+class PassivityConfig:
+    """The passivity-based whole-body law (passivity.py, docs/PASSIVITY.md). Gains match the QP's PD
+    gains through kp = lam kd, kd_pd = lam + kd (QpConfig in comments)."""
+
+    pelvis_orientation: OutputGains = OutputGains(5.0, 10.0)  # QP 50 / 15
+    com_height: OutputGains = OutputGains(10.0, 10.0)  # QP 100 / 20
+    com_stand: OutputGains = OutputGains(3.55, 8.45)  # QP 30 / 12 (standing CoM xy)
+    swing_position: OutputGains = OutputGains(25.0, 25.0)  # QP 625 / 50
+    swing_orientation: OutputGains = OutputGains(50.0, 50.0)  # QP 2500 / 100
+    arm_posture: OutputGains = OutputGains(5.0, 5.0)  # QP 25 / 10
+    #: ankle actuation (WALKING.md sec. 2): the CoM's horizontal acceleration while walking is the LIP's
+    #: plus (g/H) kv (v_des - v) along the heading (kv in s); the stance ankle torques that needs are
+    #: held inside the CoP box below
+    #: 0.2 s and +/-8 cm: with 0 (a passive ankle, pure ALIP) or +/-2 cm, 150 N sagittal pushes fell
+    #: (the recovery step came up short and early, and the next one crossed the legs)
+    ankle_velocity_gain: float = 0.2
+    cop_half_length_m: float = 0.08  # the sole is 0.235 m long: +/-8 cm about its centre
+    cop_half_width_m: float = 0.02
+    yaw_moment_ratio: float = 0.02  # |Mz| <= ratio * Fz on the stance sole
+    friction_coefficient: float = 0.6  # |f_x|, |f_y| <= mu f_z on the stance sole (the QP's)
+    #: cost of the pelvis's acceleration change against the CoM's when a contact limit is met
+    pelvis_soft_weight: float = 100.0
+    #: double support: the split is not bounded; a CoP outside this box is counted (cop_violations)
+    cop_half_length_stand_m: float = 0.08
+    cop_half_width_stand_m: float = 0.03
+    #: contact rows: J qdd_r + Jdot v = -k J v (drift-free constraint, like the QP's)
+    contact_velocity_damping: float = 20.0
+    #: swing end height (SwingConfig.end_height_m) under this law. The QP lags ~5 mm above its swing
+    #: reference at touchdown, so it aims 2 mm below the ground to land at s = 1; this law tracks
+    #: within ~1 mm, and aiming 2 mm below landed at s = 0.96: early touchdowns widened the lateral
+    #: orbit from +/-0.20 to +/-0.25 m at W = 0.4. Aiming at the ground lands at s = 1.00.
+    swing_end_height_m: float = 0.0
+    #: double support: the wrench split minimises sum f^2 + moment_weight * m^2 (standing.py's rule)
+    moment_weight: float = 10.0
+
+
+CONTROLLERS = ("passivity", "qp")
+
+
+@dataclass(frozen=True)
 class WalkingConfig:
+    #: the whole-body law: "passivity" (closed form, passivity.py) or "qp" (TSID-style QP, wbc_qp.py)
+    controller: str = "passivity"
     control_dt_s: float = 0.001
     gait: GaitConfig = field(default_factory=GaitConfig)
     alip: AlipConfig = field(default_factory=AlipConfig)
     speed_loop: SpeedLoopConfig = field(default_factory=SpeedLoopConfig)
     swing: SwingConfig = field(default_factory=SwingConfig)
     qp: QpConfig = field(default_factory=QpConfig)
+    passivity: PassivityConfig = field(default_factory=PassivityConfig)
+
+    def validate(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"walking.controller: expected one of {', '.join(CONTROLLERS)}, got {self.controller!r}")

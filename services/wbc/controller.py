@@ -23,25 +23,23 @@ Only actuator torques within limits leave this class.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 import robot_model as rm
 from services.wbc.alip import AlipPlanner, StepSpeedIntegrator
 from services.wbc.config import WalkingConfig
 from services.wbc.dynamics import RobotDynamics, yaw_of
 from services.wbc.gait import LEFT, RIGHT, GaitMode, GaitScheduler
+from services.wbc.passivity import PassivityWBC
 from services.wbc.swing import SwingTrajectory
-from services.wbc.wbc_qp import TaskReferences, WholeBodyQP
+from services.wbc.targets import TaskTargets
+from services.wbc.wbc_qp import QpLaw
 
-
-def _rot_z(yaw: float, out: np.ndarray) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    out[:] = ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
-    return out
+_BOTH_FEET = (LEFT, RIGHT)
 
 
 @dataclass
@@ -83,8 +81,14 @@ class WalkingController:
     def configure(self) -> None:
         """Load the model and allocate every buffer; ``step()`` allocates nothing large after this."""
         cfg = self.config
-        self.dyn = RobotDynamics()
-        self.qp = WholeBodyQP(cfg.qp, self.dyn)
+        passivity = cfg.controller == "passivity"
+        self.dyn = RobotDynamics(coriolis=passivity)
+        g = cfg.alip.gravity_mps2
+        self.law: QpLaw | PassivityWBC = (
+            PassivityWBC(cfg.passivity, self.dyn, g) if passivity else QpLaw(cfg.qp, self.dyn, g)
+        )
+        #: the QP itself (controller = "qp" only): tests and benchmarks look inside it
+        self.qp = self.law.qp if isinstance(self.law, QpLaw) else None
         self.alip = AlipPlanner(cfg.alip, self.dyn.mass, cfg.gait.step_time_s, cfg.gait.step_width_m)
         nj = rm.NUM_JOINTS
         self.q_nominal = np.asarray(rm.STAND_JOINT_Q, dtype=float)
@@ -94,16 +98,7 @@ class WalkingController:
         self.v = np.zeros(self.dyn.nv)
         self.torques = np.zeros(nj)
         self._tau_at_switch = np.zeros(nj)
-        self.refs = TaskReferences(
-            pelvis_angacc_body=np.zeros(3),
-            com_acc=np.zeros(3),
-            com_weights=np.zeros(3),
-            swing_acc=np.zeros(6),
-            posture_qdd=np.zeros(nj),
-        )
-        self._R_des = np.eye(3)
-        self._R_yaw = np.eye(3)
-        self._tmp3 = np.zeros(3)
+        self.targets = TaskTargets(q_nominal=self.q_nominal)
         self._target_xy = np.zeros(2)
         self._com_at_step_start = np.zeros(3)
         self.reset()
@@ -115,7 +110,11 @@ class WalkingController:
         cfg = self.config
         self.gait = GaitScheduler(cfg.gait)
         self.speed_loop = StepSpeedIntegrator(cfg.speed_loop.gain, cfg.speed_loop.clamp_mps, cfg.speed_loop.enabled)
-        self.swing = SwingTrajectory(cfg.swing)
+        swing_cfg = cfg.swing
+        if cfg.controller == "passivity":
+            swing_cfg = dataclasses.replace(swing_cfg, end_height_m=cfg.passivity.swing_end_height_m)
+        self.swing = SwingTrajectory(swing_cfg)
+        self.targets.swing_ref = self.swing
         self.status = GaitStatus()
         self.last_step = StepRecord()
         self.torques[:] = 0.0
@@ -181,13 +180,15 @@ class WalkingController:
         if gait.mode == GaitMode.WALK:
             gait.update_phase(t)
 
-        # ---- references and QP ----
+        # ---- targets and the whole-body law ----
         if gait.mode == GaitMode.WALK:
-            self._walking_references(t, q_joint, dq_joint)
-            tau = self.qp.solve((gait.stance,), gait.swing, self.refs)
+            dyn.prepare_feet((gait.stance,), gait.swing)
+            self._walking_targets(t)
+            tau = self.law.solve((gait.stance,), gait.swing, self.targets, q_joint, dq_joint)
         else:
-            self._standing_references(q_joint, dq_joint)
-            tau = self.qp.solve((LEFT, RIGHT), LEFT, self.refs)
+            dyn.prepare_feet(_BOTH_FEET, None)
+            self._standing_targets()
+            tau = self.law.solve(_BOTH_FEET, LEFT, self.targets, q_joint, dq_joint)
         beta = gait.blend_weight(t)
         if beta < 1.0:
             # torque blending after a contact switch (WALKING.md sec. 5 pitfall 2)
@@ -276,27 +277,9 @@ class WalkingController:
         sw = gait.swing
         self.swing.reset(dyn.foot_pos[sw], yaw_of(dyn.foot_rot[sw]))
 
-    # ------------------------------------------------------------------ references
-    def _pelvis_reference(self, yaw_des: float) -> None:
-        """Pelvis orientation PD (roll = pitch = 0, yaw = yaw_des), output in the pelvis frame."""
-        g = self.config.qp.pelvis_orientation
-        dyn = self.dyn
-        R = dyn.pelvis_rotation
-        _rot_z(yaw_des, self._R_des)
-        err_world = pin.log3(self._R_des @ R.T)
-        omega_world = R @ dyn.pelvis_angvel_body
-        acc_world = g.kp * err_world - g.kd * omega_world
-        self.refs.pelvis_angacc_body[:] = R.T @ acc_world
-
-    def _posture_reference(self, q_joint: np.ndarray, dq_joint: np.ndarray) -> None:
-        g = self.config.qp.posture
-        p = self.refs.posture_qdd
-        np.subtract(self.q_nominal, q_joint, out=p)
-        p *= g.kp
-        p -= g.kd * dq_joint
-
-    def _walking_references(self, t: float, q_joint: np.ndarray, dq_joint: np.ndarray) -> None:
-        cfg, dyn, gait, refs = self.config, self.dyn, self.gait, self.refs
+    # ------------------------------------------------------------------ targets
+    def _walking_targets(self, t: float) -> None:
+        cfg, dyn, gait, tg = self.config, self.dyn, self.gait, self.targets
         stance, swing = gait.stance, gait.swing
         s = gait.phase
         p_st = dyn.foot_pos[stance]
@@ -305,10 +288,11 @@ class WalkingController:
         # ---- ALIP state about the stance sole, stance-heading frame (WALKING.md sec. 1) ----
         psi = self._heading_frame
         c, sn = math.cos(psi), math.sin(psi)
-        rel = dyn.com - p_st
+        com = dyn.com
+        rel0, rel1 = com[0] - p_st[0], com[1] - p_st[1]
         L = dyn.angular_momentum_about(p_st)
-        xc = c * rel[0] + sn * rel[1]
-        yc = -sn * rel[0] + c * rel[1]
+        xc = c * rel0 + sn * rel1
+        yc = -sn * rel0 + c * rel1
         lx = c * L[0] + sn * L[1]
         ly = -sn * L[0] + c * L[1]
         remaining = gait.remaining_s
@@ -323,27 +307,19 @@ class WalkingController:
         # ---- swing foot ----
         sw_ref = self.swing
         sw_ref.evaluate(s, self._target_xy, p_st[2], self._swing_yaw_target, gait.phase_rate)
-        gp, go = cfg.qp.swing_position, cfg.qp.swing_orientation
-        acc = refs.swing_acc
-        vel_w = dyn.foot_vel_world[swing]
-        acc[0:3] = sw_ref.acc + gp.kp * (sw_ref.pos - dyn.foot_pos[swing]) + gp.kd * (sw_ref.vel - vel_w[0:3])
-        _rot_z(sw_ref.yaw, self._R_yaw)
-        err = pin.log3(self._R_yaw @ dyn.foot_rot[swing].T)
-        self._tmp3[:] = (0.0, 0.0, sw_ref.yaw_rate)
-        acc[3:6] = go.kp * err + go.kd * (self._tmp3 - vel_w[3:6])
-        acc[5] += sw_ref.yaw_acc
-        # ---- CoM: LIP feedforward horizontally, PD on height (sec. 6) ----
-        gz = cfg.qp.com_height
-        refs.com_acc[0] = (g / H) * rel[0]
-        refs.com_acc[1] = (g / H) * rel[1]
-        refs.com_acc[2] = gz.kp * (H - dyn.com[2]) - gz.kd * dyn.com_vel[2]
-        refs.com_weights[0] = refs.com_weights[1] = cfg.qp.com_horizontal_weight
-        refs.com_weights[2] = gz.weight
+        # ---- CoM: LIP horizontally (WALKING.md sec. 6), height H ----
+        tg.walking = True
+        tg.stance, tg.swing = stance, swing
+        tg.com_height_m = H
+        tg.com_lip_acc[0] = (g / H) * rel0
+        tg.com_lip_acc[1] = (g / H) * rel1
+        v_now = c * dyn.com_vel[0] + sn * dyn.com_vel[1]
+        fb = (g / H) * cfg.passivity.ankle_velocity_gain * (v_des - v_now)
+        tg.ankle_acc[0] = c * fb
+        tg.ankle_acc[1] = sn * fb
         # ---- pelvis yaw = mean of the stance yaw and the swing yaw reference ----
         yaw_st = yaw_of(dyn.foot_rot[stance])
-        yaw_mean = yaw_st + 0.5 * math.remainder(sw_ref.yaw - yaw_st, 2.0 * math.pi)
-        self._pelvis_reference(yaw_mean)
-        self._posture_reference(q_joint, dq_joint)
+        tg.pelvis_yaw_rad = yaw_st + 0.5 * math.remainder(sw_ref.yaw - yaw_st, 2.0 * math.pi)
 
     def _adapt_step_time(
         self, t: float, xc: float, yc: float, lx: float, ly: float, stance_is_left: bool, ly_des: float, swing: int
@@ -382,19 +358,14 @@ class WalkingController:
             gait.update_phase(t)
             self.step_retimes += 1
 
-    def _standing_references(self, q_joint: np.ndarray, dq_joint: np.ndarray) -> None:
-        cfg, dyn, refs = self.config, self.dyn, self.refs
-        gs, gz = cfg.qp.com_stand, cfg.qp.com_height
-        mid = 0.5 * (dyn.foot_pos[LEFT] + dyn.foot_pos[RIGHT])
-        for i in range(2):
-            refs.com_acc[i] = gs.kp * (mid[i] - dyn.com[i]) - gs.kd * dyn.com_vel[i]
-        refs.com_acc[2] = gz.kp * (cfg.alip.com_height_m - dyn.com[2]) - gz.kd * dyn.com_vel[2]
-        refs.com_weights[0] = refs.com_weights[1] = gs.weight
-        refs.com_weights[2] = gz.weight
-        refs.swing_acc[:] = 0.0
+    def _standing_targets(self) -> None:
+        dyn, tg = self.dyn, self.targets
+        tg.walking = False
+        tg.com_xy_m[0] = 0.5 * (dyn.foot_pos[LEFT, 0] + dyn.foot_pos[RIGHT, 0])
+        tg.com_xy_m[1] = 0.5 * (dyn.foot_pos[LEFT, 1] + dyn.foot_pos[RIGHT, 1])
+        tg.com_height_m = self.config.alip.com_height_m
         yl, yr = yaw_of(dyn.foot_rot[LEFT]), yaw_of(dyn.foot_rot[RIGHT])
-        self._pelvis_reference(yr + 0.5 * math.remainder(yl - yr, 2.0 * math.pi))
-        self._posture_reference(q_joint, dq_joint)
+        tg.pelvis_yaw_rad = yr + 0.5 * math.remainder(yl - yr, 2.0 * math.pi)
 
     def _update_status(self) -> None:
         st, gait = self.status, self.gait
@@ -405,7 +376,7 @@ class WalkingController:
         st.swing_target_x = float(self._target_xy[0])
         st.swing_target_y = float(self._target_xy[1])
         st.heading_des_rad = self.heading_des
-        st.qp_failures = self.qp.failures
+        st.qp_failures = self.law.failures
         st.saturated_joints = int(np.count_nonzero(np.abs(self.torques) >= self.tau_max - 1e-6))
         st.step_retimes = self.step_retimes
 

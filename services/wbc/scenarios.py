@@ -145,7 +145,7 @@ def run_scenario(
             mode[k_log] = ctrl.status.mode
             st = ctrl.status.stance_foot
             feet = (st,) if st >= 0 else (0, 1)
-            slip[k_log] = max(math.hypot(dyn.foot_vel_world[f, 0], dyn.foot_vel_world[f, 1]) for f in feet)
+            slip[k_log] = max(float(np.hypot(*dyn.foot_velocity_world(f)[0:2])) for f in feet)
             k_log += 1
         status = sim.fall_status()
         if status.fallen and not fallen:

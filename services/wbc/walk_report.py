@@ -1,6 +1,7 @@
 """Run every walking scenario and save one PNG per scenario plus a summary table.
 
     .venv/bin/python -m services.wbc.walk_report [--out logs/walk_report] [--width 0.25 0.4] [--only NAME ...]
+                                                 [--controller passivity qp]
 
 Each PNG shows the CoM velocity against the command, the heading against the desired heading,
 the footholds against their ALIP targets, and the torque-saturation percentage. ``summary.json``
@@ -10,6 +11,7 @@ and a printed table carry the pass/fail figures of tests/wbc for each step width
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -22,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from services.wbc import metrics  # noqa: E402
 from services.wbc import scenarios as sc  # noqa: E402
-from services.wbc.config import GaitConfig  # noqa: E402
+from services.wbc.config import CONTROLLERS, GaitConfig, WalkingConfig  # noqa: E402
 from services.wbc.controller import LEFT  # noqa: E402
 
 
@@ -139,23 +141,28 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", default=None, help="scenario names to run")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--push-seeds", type=int, default=3, help="random push phases: seeds 0..N-1")
+    parser.add_argument(
+        "--controller", nargs="+", choices=CONTROLLERS, default=[WalkingConfig().controller], help="whole-body law(s)"
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     table: dict[str, dict[str, dict]] = {}
-    for width in args.width:
-        cfg = sc.config_with_width(width)
-        for scen, spec in standard_scenarios(args.push_seeds):
-            if args.only and scen.name not in args.only:
-                continue
-            result = sc.run_scenario(scen, cfg)
-            summary = evaluate(result, spec)
-            table.setdefault(scen.name, {})[f"{width:.2f}"] = summary
-            if not args.no_plots:
-                plot(result, summary, args.out / f"{scen.name}_W{width:.2f}.png")
-            figs = {k: v for k, v in summary.items() if isinstance(v, float) and not k.startswith("compute")}
-            figs_txt = " ".join(f"{k}={v:.3f}" for k, v in figs.items())
-            verdict = "PASS" if summary["pass"] else "FAIL"
-            print(f"W={width:.2f} {scen.name:16s} {verdict} {figs_txt} {summary['fall_reason']}")
+    for controller in args.controller:
+        for width in args.width:
+            cfg = dataclasses.replace(sc.config_with_width(width), controller=controller)
+            column = f"{controller} W={width:.2f}"
+            for scen, spec in standard_scenarios(args.push_seeds):
+                if args.only and scen.name not in args.only:
+                    continue
+                result = sc.run_scenario(scen, cfg)
+                summary = evaluate(result, spec)
+                table.setdefault(scen.name, {})[column] = summary
+                if not args.no_plots:
+                    plot(result, summary, args.out / f"{scen.name}_{controller}_W{width:.2f}.png")
+                figs = {k: v for k, v in summary.items() if isinstance(v, float)}
+                figs_txt = " ".join(f"{k}={v:.3f}" for k, v in figs.items())
+                verdict = "PASS" if summary["pass"] else "FAIL"
+                print(f"{column} {scen.name:16s} {verdict} {figs_txt} {summary['fall_reason']}", flush=True)
     (args.out / "summary.json").write_text(json.dumps(table, indent=1))
 
 

@@ -22,14 +22,17 @@ assembled into preallocated arrays by slicing and passed to ``update()`` each ti
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 import piqp
 
 import robot_model as rm
 from services.wbc.config import QpConfig
 from services.wbc.dynamics import RobotDynamics
+from services.wbc.targets import TaskTargets
 
 _INF = np.inf  # PIQP takes +/-inf as "no bound" (a large finite value stalls the solver)
 
@@ -247,3 +250,79 @@ class WholeBodyQP:
         for k, foot in enumerate(stance_feet):
             self.wrenches[foot] = x[nv + 6 * k : nv + 6 * k + 6]
         return self.torques
+
+
+def _rot_z(yaw: float, out: np.ndarray) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    out[:] = ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+    return out
+
+
+class QpLaw:
+    """The QP as a whole-body law: ``TaskTargets`` -> PD task accelerations (QpConfig gains) -> QP torques."""
+
+    def __init__(self, config: QpConfig, dynamics: RobotDynamics, gravity_mps2: float) -> None:
+        self.config = config
+        self.dyn = dynamics
+        self.g = gravity_mps2
+        self.qp = WholeBodyQP(config, dynamics)
+        nj = dynamics.nv - 6
+        self.refs = TaskReferences(
+            pelvis_angacc_body=np.zeros(3),
+            com_acc=np.zeros(3),
+            com_weights=np.zeros(3),
+            swing_acc=np.zeros(6),
+            posture_qdd=np.zeros(nj),
+        )
+        self._R_des = np.eye(3)
+        self._tmp3 = np.zeros(3)
+
+    @property
+    def failures(self) -> int:
+        return self.qp.failures
+
+    @property
+    def wrenches(self) -> np.ndarray:
+        return self.qp.wrenches
+
+    def solve(
+        self, stance_feet: tuple[int, ...], swing: int, t: TaskTargets, q_joint: np.ndarray, dq_joint: np.ndarray
+    ) -> np.ndarray:
+        cfg, dyn, refs = self.config, self.dyn, self.refs
+        gz = cfg.com_height
+        refs.com_acc[2] = gz.kp * (t.com_height_m - dyn.com[2]) - gz.kd * dyn.com_vel[2]
+        refs.com_weights[2] = gz.weight
+        if t.walking:
+            ref = t.swing_ref
+            gp, go = cfg.swing_position, cfg.swing_orientation
+            acc = refs.swing_acc
+            vel_w = dyn.foot_vel_world[swing]
+            acc[0:3] = ref.acc + gp.kp * (ref.pos - dyn.foot_pos[swing]) + gp.kd * (ref.vel - vel_w[0:3])
+            _rot_z(ref.yaw, self._R_des)
+            err = pin.log3(self._R_des @ dyn.foot_rot[swing].T)
+            self._tmp3[:] = (0.0, 0.0, ref.yaw_rate)
+            acc[3:6] = go.kp * err + go.kd * (self._tmp3 - vel_w[3:6])
+            acc[5] += ref.yaw_acc
+            refs.com_acc[0] = t.com_lip_acc[0]  # LIP feedforward only (WALKING.md sec. 6)
+            refs.com_acc[1] = t.com_lip_acc[1]
+            refs.com_weights[0] = refs.com_weights[1] = cfg.com_horizontal_weight
+        else:
+            gs = cfg.com_stand
+            for i in range(2):
+                refs.com_acc[i] = gs.kp * (t.com_xy_m[i] - dyn.com[i]) - gs.kd * dyn.com_vel[i]
+            refs.com_weights[0] = refs.com_weights[1] = gs.weight
+            refs.swing_acc[:] = 0.0
+        # pelvis orientation PD (roll = pitch = 0), output in the pelvis frame
+        g = cfg.pelvis_orientation
+        R = dyn.pelvis_rotation
+        _rot_z(t.pelvis_yaw_rad, self._R_des)
+        err_world = pin.log3(self._R_des @ R.T)
+        omega_world = R @ dyn.pelvis_angvel_body
+        refs.pelvis_angacc_body[:] = R.T @ (g.kp * err_world - g.kd * omega_world)
+        # posture PD about the nominal joint angles
+        gpost = cfg.posture
+        p = refs.posture_qdd
+        np.subtract(t.q_nominal, q_joint, out=p)
+        p *= gpost.kp
+        p -= gpost.kd * dq_joint
+        return self.qp.solve(stance_feet, swing, refs)

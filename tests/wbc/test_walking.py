@@ -6,6 +6,7 @@ marked slow; run them with ``pytest -m slow tests/wbc`` (about 2-3 minutes on 2 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,24 +14,30 @@ import pytest
 
 from services.wbc import metrics
 from services.wbc import scenarios as sc
-from services.wbc.config import WalkingConfig
+from services.wbc.config import CONTROLLERS, WalkingConfig
 from tests.wbc.helpers import assert_not_fallen
 
 CFG = WalkingConfig()
 HALF_WIDTH = 0.5 * CFG.gait.step_width_m
 
 
-def test_stands_10_s_without_commands():
-    result = sc.run_scenario(sc.stand(10.0), CFG)
+@pytest.fixture(params=CONTROLLERS)
+def cfg(request) -> WalkingConfig:
+    """Every walking test runs with both whole-body laws (passivity, QP)."""
+    return dataclasses.replace(CFG, controller=request.param)
+
+
+def test_stands_10_s_without_commands(cfg: WalkingConfig):
+    result = sc.run_scenario(sc.stand(10.0), cfg)
     assert_not_fallen(result)
     assert np.all(result.mode == 0)  # never started walking
     assert metrics.drift_m(result) < 0.01
     assert abs(result.com[-1, 2] - CFG.alip.com_height_m) < 0.01
 
 
-def test_walks_in_place_5_s():
+def test_walks_in_place_5_s(cfg: WalkingConfig):
     """Short in-place walk for the fast suite: steps happen every 0.4 s and the robot stays put."""
-    result = sc.run_scenario(sc.walk_in_place(5.0), CFG)
+    result = sc.run_scenario(sc.walk_in_place(5.0), cfg)
     assert_not_fallen(result)
     assert len(result.steps) >= 10
     durations = np.array([s.duration_s for s in result.steps[2:]])
@@ -39,8 +46,8 @@ def test_walks_in_place_5_s():
 
 
 @pytest.mark.slow
-def test_walk_in_place_30_s_drift_below_0p1_m():
-    result = sc.run_scenario(sc.walk_in_place(30.0), CFG)
+def test_walk_in_place_30_s_drift_below_0p1_m(cfg: WalkingConfig):
+    result = sc.run_scenario(sc.walk_in_place(30.0), cfg)
     assert_not_fallen(result)
     assert len(result.steps) >= 70
     assert metrics.drift_m(result) < 0.1
@@ -49,8 +56,8 @@ def test_walk_in_place_30_s_drift_below_0p1_m():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("v_mps", [0.3, 0.6])
-def test_20_straight_steps_speed_and_width(v_mps: float):
-    result = sc.run_scenario(sc.straight(v_mps, n_steps=20), CFG)
+def test_20_straight_steps_speed_and_width(v_mps: float, cfg: WalkingConfig):
+    result = sc.run_scenario(sc.straight(v_mps, n_steps=20), cfg)
     assert_not_fallen(result)
     assert len(result.steps) >= 20
     fig = metrics.straight_figures(result, n_eval_steps=12)
@@ -62,9 +69,9 @@ def test_20_straight_steps_speed_and_width(v_mps: float):
 
 
 @pytest.mark.slow
-def test_turn_90_deg_at_15_deg_per_step():
+def test_turn_90_deg_at_15_deg_per_step(cfg: WalkingConfig):
     scenario = sc.turn(math.pi / 2, math.radians(15.0), v_mps=0.3)
-    result = sc.run_scenario(scenario, CFG)
+    result = sc.run_scenario(scenario, cfg)
     assert_not_fallen(result)
     per_step = [abs(c[2]) for c in result.commanded]
     assert max(per_step) <= math.radians(15.0) + 1e-9
@@ -72,8 +79,8 @@ def test_turn_90_deg_at_15_deg_per_step():
 
 
 @pytest.mark.slow
-def test_speed_ramp_0_to_1_mps():
-    result = sc.run_scenario(sc.speed_ramp(1.0, dv_per_step=0.05, hold_steps=8), CFG)
+def test_speed_ramp_0_to_1_mps(cfg: WalkingConfig):
+    result = sc.run_scenario(sc.speed_ramp(1.0, dv_per_step=0.05, hold_steps=8), cfg)
     assert_not_fallen(result)
     fig = metrics.straight_figures(result, n_eval_steps=6)
     assert fig.speed_mps > 0.9
@@ -82,18 +89,18 @@ def test_speed_ramp_0_to_1_mps():
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("direction", ["sagittal", "lateral"])
-def test_push_recovery_150_n(direction: str, seed: int):
+def test_push_recovery_150_n(direction: str, seed: int, cfg: WalkingConfig):
     """4 pushes of 150 N for 0.1 s on the pelvis at random gait phases (alternating sign), >= 10 s, no fall."""
     scenario = sc.pushes(direction, force_n=150.0, n_pushes=4, seed=seed)
-    result = sc.run_scenario(scenario, CFG)
+    result = sc.run_scenario(scenario, cfg)
     assert_not_fallen(result)
     assert result.t[-1] >= 10.0
     assert metrics.max_excursion_m(result) < 2.0
 
 
 @pytest.mark.slow
-def test_stops_and_stands_when_commands_stop():
-    result = sc.run_scenario(sc.stop_after_commands(n_steps=10, v_mps=0.3), CFG)
+def test_stops_and_stands_when_commands_stop(cfg: WalkingConfig):
+    result = sc.run_scenario(sc.stop_after_commands(n_steps=10, v_mps=0.3), cfg)
     assert_not_fallen(result)
     # walking, then back to double support ~2 s after the last command, and it stays there
     assert np.any(result.mode == 1)
@@ -103,22 +110,22 @@ def test_stops_and_stands_when_commands_stop():
     assert np.linalg.norm(result.com_vel[-1, :2]) < 0.05
 
 
-def test_lockstep_runs_are_deterministic():
+def test_lockstep_runs_are_deterministic(cfg: WalkingConfig):
     """Two lockstep runs of the same scenario give bit-identical trajectories (STYLE.md: replays)."""
-    a = sc.run_scenario(sc.straight(0.3, n_steps=3), CFG)
-    b = sc.run_scenario(sc.straight(0.3, n_steps=3), CFG)
+    a = sc.run_scenario(sc.straight(0.3, n_steps=3), cfg)
+    b = sc.run_scenario(sc.straight(0.3, n_steps=3), cfg)
     assert_not_fallen(a)
     assert np.array_equal(a.com, b.com)
     assert [s.landed_xy for s in a.steps] == [s.landed_xy for s in b.steps]
 
 
-def test_reset_mid_walk_then_stands_in_a_new_world():
+def test_reset_mid_walk_then_stands_in_a_new_world(cfg: WalkingConfig):
     """A restarted sim is a new world: after reset() the controller starts standing from it."""
     from services.wbc.controller import WalkingController
     from services.wbc.lockstep import LockstepSim, walking_tick
     from tests.wbc.helpers import assert_standing
 
-    ctrl = WalkingController(CFG)
+    ctrl = WalkingController(cfg)
     ctrl.configure()
     sim = LockstepSim()
     n = int(3.0 / sim.control_dt)
@@ -138,7 +145,7 @@ def test_reset_mid_walk_then_stands_in_a_new_world():
 
 
 @pytest.mark.slow
-def test_parks_a_minute_then_turns_back():
+def test_parks_a_minute_then_turns_back(cfg: WalkingConfig):
     """Arrive turning, stand a minute, then walk off towards a goal behind (the soak's goal cycle).
 
     The soak's robot fell here in every hour run: standing, the soles crept apart (0.41 -> 0.72 m
@@ -150,7 +157,7 @@ def test_parks_a_minute_then_turns_back():
     from services.wbc.lockstep import LockstepSim, walking_tick
     from tests.wbc.helpers import assert_standing
 
-    ctrl = WalkingController(CFG)
+    ctrl = WalkingController(cfg)
     ctrl.configure()
     sim = LockstepSim()
     d15 = math.radians(15.0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 
@@ -10,9 +12,11 @@ from services.wbc.config import WalkingConfig
 from services.wbc.controller import WalkingController
 from services.wbc.lockstep import LockstepSim, walking_tick
 
+QP = dataclasses.replace(WalkingConfig(), controller="qp")
+
 
 def test_double_support_solution_satisfies_dynamics_and_contact_limits():
-    cfg = WalkingConfig()
+    cfg = QP
     sim = LockstepSim()
     ctrl = WalkingController(cfg)
     ctrl.configure()
@@ -44,7 +48,7 @@ def test_double_support_solution_satisfies_dynamics_and_contact_limits():
 def test_predicted_joint_acceleration_matches_mujoco():
     """Applying the QP torques in MuJoCo gives (nearly) the accelerations the QP planned."""
     sim = LockstepSim()
-    ctrl = WalkingController()
+    ctrl = WalkingController(QP)
     ctrl.configure()
     for _ in range(200):  # settle the contacts
         sim.step(walking_tick(ctrl, sim))
@@ -56,7 +60,7 @@ def test_predicted_joint_acceleration_matches_mujoco():
 
 
 def test_step_returns_preallocated_torques_and_requires_configure():
-    ctrl = WalkingController()
+    ctrl = WalkingController(QP)
     sim = LockstepSim()
     try:
         walking_tick(ctrl, sim)
