@@ -6,7 +6,7 @@ buffers, and answers "is it slow?". Every service uses it; nothing else in the
 project times loops.
 
 - ``FixedRateLoop``: deadline k = start + k*period (no drift); sleep to just
-  before the deadline, then spin (plain sleep wakes ~80 us late here). A cycle
+  before the deadline, then spin 20 us (SCHED_FIFO wakes within tens of us). A cycle
   that starts more than one period late is a missed deadline: counted, and the
   schedule skips ahead instead of bursting to catch up.
 - ``CycleStats``: used directly by input-driven services ("run on each
@@ -234,7 +234,7 @@ class FixedRateLoop:
         rate_hz: float,
         step: Callable[[int, float], None],
         *,
-        spin_s: float = 100e-6,
+        spin_s: float = 20e-6,
         stats: CycleStats | None = None,
         clock: Callable[[], int] = time.monotonic_ns,
     ) -> None:
@@ -267,9 +267,14 @@ class FixedRateLoop:
             deadline = start + k * period
             now = clock()
             wait = deadline - now
-            # Event.wait doubles as an interruptible sleep.
-            if wait > spin and self._stop.wait((wait - spin) / 1e9):
-                break
+            if wait > spin:
+                # Short waits (a 1 kHz loop's) sleep plainly: one syscall, where Event.wait builds
+                # a timed lock wait in Python each tick; stop() is then seen within a period.
+                # Long waits stay interruptible.
+                if wait < 10_000_000:
+                    time.sleep((wait - spin) / 1e9)
+                elif self._stop.wait((wait - spin) / 1e9):
+                    break
             while clock() < deadline:
                 pass
             t0 = clock()

@@ -182,22 +182,19 @@ class WalkingController:
 
         # ---- targets and the whole-body law ----
         if gait.mode == GaitMode.WALK:
-            dyn.prepare_feet((gait.stance,), gait.swing)
             self._walking_targets(t)
             tau = self.law.solve((gait.stance,), gait.swing, self.targets, q_joint, dq_joint)
         else:
-            dyn.prepare_feet(_BOTH_FEET, None)
             self._standing_targets()
             tau = self.law.solve(_BOTH_FEET, LEFT, self.targets, q_joint, dq_joint)
         beta = gait.blend_weight(t)
         if beta < 1.0:
-            # torque blending after a contact switch (WALKING.md sec. 5 pitfall 2)
+            # torque blending after a contact switch (WALKING.md sec. 5 pitfall 2); both ends are
+            # within the limits (the laws clip), so their convex combination is too
             np.multiply(tau, beta, out=self.torques)
             self.torques += (1.0 - beta) * self._tau_at_switch
         else:
             self.torques[:] = tau
-        np.minimum(self.torques, self.tau_max, out=self.torques)  # (np.clip's wrapper is slower)
-        np.maximum(self.torques, self._neg_tau_max, out=self.torques)
         self._update_status()
         return self.torques
 
@@ -377,7 +374,7 @@ class WalkingController:
         st.swing_target_y = float(self._target_xy[1])
         st.heading_des_rad = self.heading_des
         st.qp_failures = self.law.failures
-        st.saturated_joints = int(np.count_nonzero(np.abs(self.torques) >= self.tau_max - 1e-6))
+        st.saturated_joints = self.law.saturated_joints
         st.step_retimes = self.step_retimes
 
 

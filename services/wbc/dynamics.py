@@ -15,6 +15,8 @@ place (views valid until the next ``update``) instead of copying them.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -23,7 +25,7 @@ import robot_model as rm
 
 def yaw_of(rotation: np.ndarray) -> float:
     """Heading (rad) of a rotation matrix: the angle of its x axis in the world xy plane."""
-    return float(np.arctan2(rotation[1, 0], rotation[0, 0]))
+    return math.atan2(rotation[1, 0], rotation[0, 0])
 
 
 class RobotDynamics:
@@ -57,8 +59,7 @@ class RobotDynamics:
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         model, data = self.model, self.data
-        self.q[:] = q
-        self.v[:] = v
+        self.q, self.v = q, v  # the caller's buffers, read in place this tick
         pin.computeAllTerms(model, data, q, v)  # M, nle, joint Jacobians, com, Jcom, hg
         # forward pass with zero acceleration: data.a becomes the drift (Jdot v) the frame
         # accelerations read, and acom the CoM drift; it also refreshes com and vcom

@@ -28,13 +28,11 @@ the same LU's extra columns): the moment is clamped and every other output is st
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
 import robot_model as rm
+from services.wbc import passivity_kernel as kernel
 from services.wbc.config import OutputGains, PassivityConfig
 from services.wbc.dynamics import RobotDynamics
 from services.wbc.gait import LEFT, RIGHT
@@ -42,12 +40,6 @@ from services.wbc.targets import TaskTargets
 
 _N_ARM = 8
 _N_SOFT = 5  # CoM x, CoM y, pelvis roll, pitch, yaw
-
-
-def _rot_z(yaw: float, out: np.ndarray) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    out[0, 0], out[0, 1], out[1, 0], out[1, 1] = c, -s, s, c
-    return out
 
 
 class _Layout:
@@ -60,6 +52,7 @@ class _Layout:
         self.com = self.pelvis + 3
         self.swing = self.com + 3 if n_contacts == 1 else -1
         self.arms = nv - _N_ARM
+        self.rows = np.array([self.pelvis, self.com, self.swing, self.arms], dtype=np.int64)
         assert (self.swing + 6 if n_contacts == 1 else self.com + 3) == self.arms
         self.A = np.zeros((nv, nv))
         self.A[self.pelvis : self.pelvis + 3, 3:6] = np.eye(3)  # pelvis angular velocity (body) = v[3:6]
@@ -113,28 +106,32 @@ class PassivityWBC:
         stand.set_gains(slice(stand.com + 2, stand.com + 3), c.com_height)
         stand.set_gains(slice(stand.arms, nv), c.arm_posture)
         self.layouts = {1: walk, 2: stand}
-        # per-tick work arrays
-        self.ydot = np.zeros(nv)
-        self.sres = np.zeros(nv)
-        self.Q = np.zeros(nv)
+        # per-tick work arrays (the kernel writes into them)
+        self.Q = np.zeros(nv)  # generalised force commanded (after any contact-bound correction)
         self.v_r = np.zeros(nv)
         self.vd_r = np.zeros(nv)
-        self._work_A = np.zeros((nv, nv), order="F")
-        self._dv = np.zeros(nv)
-        self._R_des = np.eye(3)
-        self._Rt = np.zeros((3, 3))
-        self._wrench_w = np.array([1.0, 1.0, 1.0, c.moment_weight, c.moment_weight, c.moment_weight])
-        self._w_inv12 = 1.0 / np.concatenate((self._wrench_w, self._wrench_w))
+        self._com_acc = np.zeros(2)
+        self._ref_yaw = np.zeros(3)
+        self._zero3 = np.zeros(3)
+        self._eye3 = np.eye(3)
+        wrench_w = np.array([1.0, 1.0, 1.0, c.moment_weight, c.moment_weight, c.moment_weight])
+        self._w_inv12 = 1.0 / np.concatenate((wrench_w, wrench_w))
         self.torques = np.zeros(self.n_joints)
+        self._tau_out = np.zeros(self.n_joints)
         self.wrenches = np.zeros((2, 6))  # per foot [left, right], sole frame; zero when not in contact
+        self._wrench_out = np.zeros((2, 6))  # per stance block, in stance_feet order
         self.failures = 0  # singular output matrix (the tick keeps the previous torques)
-        self.contact_clamps = 0  # ticks on which a stance-sole bound was active (CoP, yaw moment, friction)
-        self.clamps_by_kind = [0, 0, 0]  # ... per bound: CoP box, yaw moment, friction
-        self._G = np.zeros((5, 6))  # wrench constraint rows, see _ankle
-        self._b = np.zeros(5)
-        #: cost of each soft output's acceleration change: CoM x, y cheap; pelvis roll, pitch, yaw dear
-        self._soft_w_inv = 1.0 / np.array([1.0, 1.0, c.pelvis_soft_weight, c.pelvis_soft_weight, c.pelvis_soft_weight])
-        self.cop_violations = 0  # double support: a sole's CoP outside the box (not corrected)
+        self._counts = np.zeros(5, dtype=np.int64)  # contact_clamps, per bound kind, joints saturated now
+        # bounds on the stance wrench [f; m] (sole frame): component, ratio to f_z, counter kind
+        # m_x (CoP y), m_y (CoP x): CoP box; m_z: yaw moment; f_x, f_y: friction box
+        self._bound_comps = np.array([3, 4, 5, 0, 1], dtype=np.int64)
+        mu = c.friction_coefficient
+        self._bound_ratios = np.array([c.cop_half_width_m, c.cop_half_length_m, c.yaw_moment_ratio, mu, mu])
+        self._bound_kinds = np.array([1, 1, 2, 3, 3], dtype=np.int64)
+        # soft outputs: CoM x, y cheap; pelvis roll, pitch, yaw dear (their acceleration change's cost)
+        self._soft_rows = np.array([walk.com, walk.com + 1, walk.pelvis, walk.pelvis + 1, walk.pelvis + 2])
+        pw = c.pelvis_soft_weight
+        self._soft_w_inv = 1.0 / np.array([1.0, 1.0, pw, pw, pw])
         self._init_damping()
 
     # ------------------------------------------------------------------ set-up
@@ -147,7 +144,6 @@ class PassivityWBC:
         dyn.update(q, np.zeros(self.nv))
         for n, lay in self.layouts.items():
             feet = (LEFT, RIGHT) if n == 2 else (RIGHT,)
-            dyn.prepare_feet(feet, LEFT if n == 1 else None)
             self._fill_rows(lay, feet, LEFT)
             Ainv = np.linalg.inv(lay.A)
             inertia = np.einsum("ij,ik,kj->j", Ainv, dyn.M, Ainv)  # diag(A^-T M A^-1)
@@ -155,12 +151,19 @@ class PassivityWBC:
             lay.W[: lay.c_end] = 0.0
 
     def _fill_rows(self, lay: _Layout, stance_feet: tuple[int, ...], swing: int) -> None:
-        dyn, A = self.dyn, lay.A
+        """The rows of A that move (sole Jacobians, CoM Jacobian) and their drifts, straight from
+        Pinocchio's data (RobotDynamics.update ran this tick) into the layout's arrays."""
+        dyn, A, D = self.dyn, lay.A, lay.DRIFT
+        model, data, fids = dyn.model, dyn.data, dyn.foot_frame_ids
         for k, foot in enumerate(stance_feet):
-            A[6 * k : 6 * k + 6] = dyn.J_foot_local[foot]
+            A[6 * k : 6 * k + 6] = pin.getFrameJacobian(model, data, fids[foot], pin.LOCAL)
+            D[6 * k : 6 * k + 6] = pin.getFrameClassicalAcceleration(model, data, fids[foot], pin.LOCAL).vector
         A[lay.com : lay.com + 3] = dyn.J_com
+        D[lay.com : lay.com + 3] = dyn.com_drift
         if lay.swing >= 0:
-            A[lay.swing : lay.swing + 6] = dyn.J_foot_world[swing]
+            sw, fid = lay.swing, fids[swing]
+            A[sw : sw + 6] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            D[sw : sw + 6] = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
 
     # ------------------------------------------------------------------ per tick
     def solve(
@@ -171,173 +174,52 @@ class PassivityWBC:
         self._fill_rows(lay, stance_feet, swing)
         A = lay.A
         E, YD, YDD, DRIFT = lay.E, lay.YD, lay.YDD, lay.DRIFT
-        v = dyn.v
-        np.matmul(A, v, out=self.ydot)
-        ydot = self.ydot
-        # ---- contact rows: yd_r = 0, ydd_r = -k Jc v - Jdot v ----
-        c_end = lay.c_end
-        for k, foot in enumerate(stance_feet):
-            DRIFT[6 * k : 6 * k + 6] = dyn.drift_foot_local[foot]
-        np.multiply(ydot[:c_end], -cfg.contact_velocity_damping, out=YDD[:c_end])
-        # ---- pelvis orientation: roll = pitch = 0, yaw = target; body-frame rows ----
-        R = dyn.pelvis_rotation
-        _rot_z(t.pelvis_yaw_rad, self._R_des)
-        p = lay.pelvis
-        np.matmul(R.T, pin.log3(R @ self._R_des.T), out=E[p : p + 3])  # world error -> body
-        # ---- CoM ----
-        cm = lay.com
-        com, vcom = dyn.com, dyn.com_vel
-        E[cm + 2] = com[2] - t.com_height_m
-        DRIFT[cm : cm + 3] = dyn.com_drift
+        # contact rows: E = YD = 0; YDD = -k Jc v (the kernel, from A v)
         if t.walking:
-            # ankle actuation: no position target; the LIP acceleration plus the velocity feedback
-            # (g/H) kv (v_des - v) along the heading, which the stance ankle torques then produce
-            YD[cm] = vcom[0]
-            YD[cm + 1] = vcom[1]
-            YDD[cm] = t.com_lip_acc[0] + t.ankle_acc[0]
-            YDD[cm + 1] = t.com_lip_acc[1] + t.ankle_acc[1]
-            # ---- swing sole (world axes) ----
-            sw = lay.swing
+            com_target = self._com_acc
+            com_target[0] = t.com_lip_acc[0] + t.ankle_acc[0]
+            com_target[1] = t.com_lip_acc[1] + t.ankle_acc[1]
             ref = t.swing_ref
-            np.subtract(dyn.foot_pos[swing], ref.pos, out=E[sw : sw + 3])
-            YD[sw : sw + 3] = ref.vel
-            YDD[sw : sw + 3] = ref.acc
-            _rot_z(ref.yaw, self._R_des)
-            E[sw + 3 : sw + 6] = pin.log3(dyn.foot_rot[swing] @ self._R_des.T)
-            YD[sw + 5] = ref.yaw_rate
-            YDD[sw + 5] = ref.yaw_acc
-            DRIFT[sw : sw + 6] = dyn.drift_foot_world[swing]
+            self._ref_yaw[:] = (ref.yaw, ref.yaw_rate, ref.yaw_acc)
+            kernel.fill_errors(
+                E, YD, YDD, lay.rows, dyn.pelvis_rotation, t.pelvis_yaw_rad, dyn.com, dyn.com_vel, t.com_height_m,
+                True, com_target, dyn.foot_pos[swing], dyn.foot_rot[swing], ref.pos, ref.vel, ref.acc,
+                self._ref_yaw, q_joint[lay.arms - 6 :], t.q_nominal[lay.arms - 6 :],
+            )  # fmt: skip
         else:
-            E[cm] = com[0] - t.com_xy_m[0]
-            E[cm + 1] = com[1] - t.com_xy_m[1]
-        # ---- arms ----
-        a0 = lay.arms
-        np.subtract(q_joint[a0 - 6 :], t.q_nominal[a0 - 6 :], out=E[a0:])
-        # ---- reference rates and accelerations (Lambda = 0 on contact rows and the LIP rows) ----
-        rhs = lay.rhs
-        lam = lay.lam
-        np.multiply(lam, E, out=rhs[:, 0])
-        np.subtract(YD, rhs[:, 0], out=rhs[:, 0])  # yd_r
-        np.subtract(ydot, YD, out=self.sres)
-        self.sres *= lam
-        np.subtract(YDD, self.sres, out=rhs[:, 1])
-        rhs[:, 1] -= DRIFT  # ydd_r - Adot v
-        self._work_A[:] = A
-        lu_rhs = rhs[:, : lay.n_rhs].copy(order="F")
-        _, _, X, info = lapack.dgesv(self._work_A, lu_rhs, overwrite_a=1, overwrite_b=1)
-        if info != 0:
-            self.failures += 1
+            kernel.fill_errors(
+                E, YD, YDD, lay.rows, dyn.pelvis_rotation, t.pelvis_yaw_rad, dyn.com, dyn.com_vel, t.com_height_m,
+                False, t.com_xy_m, self._zero3, self._eye3, self._zero3, self._zero3, self._zero3, self._ref_yaw,
+                q_joint[lay.arms - 6 :], t.q_nominal[lay.arms - 6 :],
+            )  # fmt: skip
+        # ---- the rest is one compiled call (passivity_kernel.solve) ----
+        try:
+            kernel.solve(
+                A, dyn.M, dyn.C, dyn.h, dyn.v, E, YD, YDD, DRIFT, lay.lam, lay.W, lay.nc,
+                cfg.contact_velocity_damping, self._soft_rows, self._soft_w_inv, self._bound_comps,
+                self._bound_ratios, self._bound_kinds, self._w_inv12, self.tau_max, self._tau_out,
+                self._wrench_out, self.Q, self.v_r, self.vd_r, self._counts,
+            )  # fmt: skip
+        except np.linalg.LinAlgError:
+            self.failures += 1  # singular outputs (a straight stance knee): keep the previous torques
             return self.torques
-        v_r, vd_r = X[:, 0], X[:, 1]
-        self.v_r[:] = v_r
-        self.vd_r[:] = vd_r
-        # ---- Q = M vd_r + C v_r + g - K_D s,  with g = h - C v and K_D s = A' (W * (A v - yd_r)) ----
-        np.subtract(ydot, rhs[:, 0], out=self.sres)  # A s
-        self.sres *= lay.W
-        Q = self.Q
-        np.matmul(dyn.M, vd_r, out=Q)
-        np.subtract(v_r, v, out=self._dv)
-        Q += dyn.C @ self._dv
-        Q += dyn.h
-        Q -= A.T @ self.sres
-        # ---- eliminate the contact ----
-        tau = self.torques
+        self.torques[:] = self._tau_out
         self.wrenches[:] = 0.0
-        if lay.nc == 1:
-            st = stance_feet[0]
-            Jb_t = A[0:6, 0:6].T
-            _, _, lam_c, info = lapack.dgesv(Jb_t, Q[0:6])
-            if info != 0:
-                self.failures += 1
-                return tau
-            np.subtract(Q[6:], A[0:6, 6:].T @ lam_c, out=tau)
-            self._ankle(t, A, X[:, 2:], Jb_t, lam_c, tau)
-            self.wrenches[st] = lam_c
-        else:
-            G = np.hstack((A[0:6, 0:6].T, A[6:12, 0:6].T))  # base rows of [J_L' J_R']
-            GW = G * self._w_inv12
-            _, _, y, info = lapack.dgesv(GW @ G.T, Q[0:6])
-            if info != 0:
-                self.failures += 1
-                return tau
-            lam_c = GW.T @ y
-            np.subtract(Q[6:], A[0:12, 6:].T @ lam_c, out=tau)
-            for k, foot in enumerate(stance_feet):
-                w = lam_c[6 * k : 6 * k + 6]
-                self.wrenches[foot] = w
-                if abs(w[3]) > cfg.cop_half_width_stand_m * w[2] or abs(w[4]) > cfg.cop_half_length_stand_m * w[2]:
-                    self.cop_violations += 1
-        np.minimum(tau, self.tau_max, out=tau)
-        np.maximum(tau, self._neg_tau_max, out=tau)
-        return tau
+        for k, foot in enumerate(stance_feet):
+            self.wrenches[foot] = self._wrench_out[k]
+        return self.torques
 
-    def _ankle(
-        self, t: TaskTargets, A: np.ndarray, N: np.ndarray, Jb_t: np.ndarray, lam_c: np.ndarray, tau: np.ndarray
-    ) -> None:
-        """Contact limits of the stance sole (module docstring). The CoM already took the LIP
-        acceleration with the ankle's velocity feedback; the wrench that needs is checked against the
-        CoP box, the yaw-moment limit and the friction box, and each violated bound becomes a linear
-        constraint G lam = 0 with the bound's value. They are met by changing the soft outputs'
-        accelerations alpha (CoM x, y; pelvis roll, pitch, yaw) at the least weighted cost alpha' W
-        alpha: the CoM gives way first, the pelvis only when the CoM alone cannot."""
-        fz = float(lam_c[2])
-        if fz <= 0.0:
-            return  # unloaded stance sole (early in a step): no bound to hold it to
-        G = self._G
-        n = self._violations(lam_c, fz, G, 0)
-        if n == 0:
-            return
-        S = self.dyn.M @ N  # response of Q to the soft accelerations (26 x 5)
-        _, _, dlam, info = lapack.dgesv(Jb_t, S[0:6])
-        if info != 0:
-            self.failures += 1
-            return
-        alpha = self._solve_soft(G[:n], dlam, lam_c)
-        if alpha is None:
-            return
-        # one more pass: a bound the first correction broke joins the set
-        new = lam_c + dlam @ alpha
-        n2 = self._violations(new, max(float(new[2]), 1e-6), G, n)
-        if n2 > n:
-            alpha = self._solve_soft(G[:n2], dlam, lam_c)
-            if alpha is None:
-                return
-        self.contact_clamps += 1
-        lam_c += dlam @ alpha
-        tau += (S[6:] - A[0:6, 6:].T @ dlam) @ alpha
-        self.Q += S @ alpha  # the generalised force and acceleration actually commanded
-        self.vd_r += N @ alpha
+    @property
+    def contact_clamps(self) -> int:
+        """Ticks on which a stance-sole bound (CoP, yaw moment, friction) was active."""
+        return int(self._counts[0])
 
-    def _violations(self, w: np.ndarray, fz: float, G: np.ndarray, n: int) -> int:
-        """Append a row to G (from row n) for each bound ``w`` breaks (rows already there are kept);
-        a row reads component - bound * f_z = 0. Returns the row count."""
-        cfg = self.config
-        bounds = (
-            (3, cfg.cop_half_width_m, 0),  # m_x = cop_y f_z
-            (4, cfg.cop_half_length_m, 0),  # m_y = -cop_x f_z
-            (5, cfg.yaw_moment_ratio, 1),
-            (0, cfg.friction_coefficient, 2),
-            (1, cfg.friction_coefficient, 2),
-        )
-        have = {int(np.flatnonzero(G[i, [0, 1, 3, 4, 5]])[0]) for i in range(n)} if n else set()
-        for comp, ratio, kind in bounds:
-            value = float(w[comp])
-            key = (0, 1, 3, 4, 5).index(comp)
-            if key in have or abs(value) <= ratio * fz:
-                continue
-            G[n] = 0.0
-            G[n, comp] = 1.0
-            G[n, 2] = -math.copysign(ratio, value)
-            self.clamps_by_kind[kind] += 1
-            n += 1
-        return n
+    @property
+    def clamps_by_kind(self) -> list[int]:
+        """Bound activations per kind: CoP box, yaw moment, friction."""
+        return [int(x) for x in self._counts[1:4]]
 
-    def _solve_soft(self, G: np.ndarray, dlam: np.ndarray, lam_c: np.ndarray) -> np.ndarray | None:
-        """alpha = argmin alpha' W alpha s.t. G (lam_c + dlam alpha) = 0."""
-        L = G @ dlam  # (n x 5)
-        LW = L * self._soft_w_inv
-        _, _, y, info = lapack.dgesv(LW @ L.T, -(G @ lam_c))
-        if info != 0:
-            self.failures += 1
-            return None
-        return LW.T @ y
+    @property
+    def saturated_joints(self) -> int:
+        """Joints whose torque this tick was clipped to its limit."""
+        return int(self._counts[4])

@@ -285,10 +285,16 @@ class QpLaw:
     def wrenches(self) -> np.ndarray:
         return self.qp.wrenches
 
+    @property
+    def saturated_joints(self) -> int:
+        """Joints at their torque limit this tick."""
+        return int(np.count_nonzero(np.abs(self.qp.torques) >= self.qp.tau_max - 1e-6))
+
     def solve(
         self, stance_feet: tuple[int, ...], swing: int, t: TaskTargets, q_joint: np.ndarray, dq_joint: np.ndarray
     ) -> np.ndarray:
         cfg, dyn, refs = self.config, self.dyn, self.refs
+        dyn.prepare_feet(stance_feet, swing if t.walking else None)
         gz = cfg.com_height
         refs.com_acc[2] = gz.kp * (t.com_height_m - dyn.com[2]) - gz.kd * dyn.com_vel[2]
         refs.com_weights[2] = gz.weight

@@ -26,6 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from services.demo.episode import cpu_share_between  # noqa: E402
 from services.launch.launcher import Launcher  # noqa: E402
 from services.launch.spec import LaunchSettings, LaunchSpec, ServiceSpec  # noqa: E402
 from shared import msgs, topics  # noqa: E402
@@ -72,6 +73,7 @@ def run(seconds: float, speed: float, log_dir: Path, pin: bool = False, listen_c
     bus.subscribe(topics.events("sim"), lambda e: falls.append(e) if e.type == msgs.EventType.EVENT_FALL else None)
     step_pub = bus.publisher(topics.STEP_COMMAND)
     time.sleep(1.0)
+    cpu0 = (time.monotonic(), launcher.cpu_seconds())
     cmd = msgs.StepCommand(mode=msgs.StepMode.STEP_TRACK_PATH, sagittal_velocity_mps=speed, heading_change_rad=0.0)
     t_end = time.monotonic() + seconds + 3.0
     k = 0
@@ -80,6 +82,7 @@ def run(seconds: float, speed: float, log_dir: Path, pin: bool = False, listen_c
         step_pub.publish(cmd)
         k += 1
         time.sleep(0.4)
+    cpu1 = (time.monotonic(), launcher.cpu_seconds())
     sim_diag = diag.get("sim")
     wbc_diag = diag.get("wbc")
     bus.close()
@@ -117,6 +120,7 @@ def run(seconds: float, speed: float, log_dir: Path, pin: bool = False, listen_c
         "realtime_scheduling": bool(sim_diag and sim_diag.realtime_scheduling),
         "fell": bool(falls) or bool(poses and min(p.z_m for p in poses) < 0.6),
         "distance_walked_m": (poses[-1].x_m - x0) if poses else 0.0,
+        "cpu_vcpu": cpu_share_between(cpu0, cpu1),
     }
     res["missed_pct"] = 100.0 * res["sim_missed_commands"] / max(ticks, 1)
     return res
@@ -158,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         f"wbc compute p50 {res['wbc_runtime_p50_us']:.0f} us, p99 {res['wbc_runtime_p99_us']:.0f} us; "
         f"fell: {res['fell']}; walked {res['distance_walked_m']:.2f} m"
     )
+    cpu = res["cpu_vcpu"]
+    print("CPU (vCPU): " + ", ".join(f"{k} {v:.2f}" for k, v in cpu.items()))
     return 0
 
 

@@ -73,17 +73,19 @@ def test_torques_satisfy_the_constrained_dynamics_and_contact_bounds(walking: bo
     dyn = ctrl.dyn
     stance = (ctrl.gait.stance,) if walking else (0, 1)
     # M vd_r + C v_r + g - K_D s = S' tau + sum J_c' w, every row (law torques before blending/clipping)
+    lay = law.layouts[len(stance)]  # its first 6 * len(stance) rows: the stance soles' LOCAL Jacobians
     rhs = np.zeros(dyn.nv)
     rhs[6:] = law.torques
-    for foot in stance:
-        rhs += dyn.J_foot_local[foot].T @ law.wrenches[foot]
+    for k, foot in enumerate(stance):
+        rhs += lay.A[6 * k : 6 * k + 6].T @ law.wrenches[foot]
     assert np.all(np.abs(law.torques) < np.asarray(rm.TORQUE_LIMITS_NM)), "saturated: the check below would not hold"
     np.testing.assert_allclose(rhs, law.Q, atol=1e-6 * np.abs(law.Q).max())
     # the planned acceleration keeps the stance soles still: J vd_r + Jdot v = -k J v
     k = PASSIVITY.passivity.contact_velocity_damping
-    for foot in stance:
-        J = dyn.J_foot_local[foot]
-        np.testing.assert_allclose(J @ law.vd_r + dyn.drift_foot_local[foot], -k * (J @ dyn.v), atol=1e-6)
+    for k_row in range(len(stance)):
+        rows = slice(6 * k_row, 6 * k_row + 6)
+        J = lay.A[rows]
+        np.testing.assert_allclose(J @ law.vd_r + lay.DRIFT[rows], -k * (J @ dyn.v), atol=1e-6)
     assert np.all(np.abs(tau) <= np.asarray(rm.TORQUE_LIMITS_NM) + 1e-9)
     for foot in stance:
         w = law.wrenches[foot]
@@ -107,3 +109,16 @@ def test_controller_setting_selects_the_law_and_rejects_unknown_names():
     assert qp.qp is not None
     with pytest.raises(ConfigError, match="walking.controller"):
         from_dict({"controller": "pid"}, WalkingConfig)
+
+
+def test_kernel_rotation_error_matches_pinocchio_log3():
+    from services.wbc import passivity_kernel as kernel
+
+    rng = np.random.default_rng(3)
+    out = np.zeros(3)
+    for _ in range(50):
+        R = pin.exp3(rng.normal(size=3) * 0.8)
+        yaw = float(rng.uniform(-3, 3))
+        Rz = pin.exp3(np.array([0.0, 0.0, yaw]))
+        kernel.log3_err(R, yaw, out, 0)
+        np.testing.assert_allclose(out, pin.log3(R @ Rz.T), atol=1e-9)
