@@ -5,9 +5,16 @@ SIGSTOPped, hung or starved keeps its socket open, so Zenoh notices it only afte
 the session lease (10 s). Every service therefore sends a ``Heartbeat`` on
 ``health/<name>`` every ``HEARTBEAT_PERIOD_S`` from its own thread (Service base),
 and only while its fixed-rate loop makes progress. ``HealthMonitor`` reports a
-service stalled when none arrived for ``STALL_TIMEOUT_S`` and healthy again when
-they resume: with a 20 ms period and a 75 ms timeout a stop is reported 75-100 ms
-after it happened (ROS 2's liveliness QoS with a lease duration is the analogue).
+service stalled when none arrived for its timeout and healthy again when they resume
+(ROS 2's liveliness QoS with a lease duration is the analogue).
+
+Two classes of service: the real-time loops (sim, wbc, started with ``--realtime``) beat every
+20 ms and are stalled after 75 ms, so a stop is reported 75-100 ms after it happened; everything
+else beats every 100 ms and is stalled after 3.5 periods (350 ms). The timeout follows the
+period each heartbeat carries (``Heartbeat.period_s``). Why two: this host time-slices its two
+vCPUs in 30-50 ms slices when both are busy, so a 75 ms verdict on a planner at normal priority
+behind the SCHED_FIFO loops reported stalls that were only waits (false alarms); and 50 Hz
+heartbeats from eight services were 400 messages a second for the launcher and the recorder.
 
 A monitor is passive (``stale(name)`` computes from the last arrival, for a control
 loop that asks) unless ``on_change`` is given: then a checker thread calls it on
@@ -23,8 +30,11 @@ from collections.abc import Callable
 from shared import msgs, topics
 from shared.transport import Bus
 
-HEARTBEAT_PERIOD_S = 0.02
-STALL_TIMEOUT_S = 0.075
+HEARTBEAT_PERIOD_S = 0.02  # real-time services
+HEARTBEAT_PERIOD_OTHER_S = 0.1  # the others
+STALL_TIMEOUT_S = 0.075  # the shortest verdict, for a 20 ms heartbeat
+STALL_PERIODS = 3.5  # otherwise: stalled after this many periods of silence
+MAX_HEARTBEAT_PERIOD_S = 1.0  # a heartbeat claiming a longer period is dropped (counted)
 CHECK_PERIOD_S = 0.005
 SELF_PAUSE_S = 0.02  # a check this late means the monitor's own process was paused
 BLIND_GRACE_S = 0.04  # then wait this long for the backlog of heartbeats before judging
@@ -52,6 +62,7 @@ class HealthMonitor:
         self.timeout_ns = int(timeout_s * 1e9)
         self._watched = frozenset(services)
         self._last_ns: dict[str, int] = {}
+        self._timeout_of: dict[str, int] = {}
         self._healthy: dict[str, bool] = {}
         self.stalls: dict[str, int] = {}  # stall transitions per service
         self.self_pauses = 0  # checks that found the monitor itself paused (verdicts deferred)
@@ -72,8 +83,15 @@ class HealthMonitor:
     def _on_heartbeat(self, hb: msgs.Heartbeat) -> bool:
         if not hb.service or (self._watched and hb.service not in self._watched):
             return False  # counted as a drop by the subscriber
+        if not 0.0 < hb.period_s <= MAX_HEARTBEAT_PERIOD_S:
+            return False  # a period no service uses: counted, not trusted to stretch the verdict
+        self._timeout_of[hb.service] = max(self.timeout_ns, int(STALL_PERIODS * hb.period_s * 1e9))
         self._last_ns[hb.service] = time.monotonic_ns()
         return True
+
+    def timeout_s(self, name: str) -> float:
+        """The silence after which ``name`` is stalled (from the period its heartbeats carry)."""
+        return self._timeout_of.get(name, self.timeout_ns) * 1e-9
 
     # -- queries (any thread) ---------------------------------------------------
     def seen(self, name: str) -> bool:
@@ -91,7 +109,8 @@ class HealthMonitor:
         last = self._last_ns.get(name)
         if last is None:
             return False
-        return (now_ns if now_ns is not None else time.monotonic_ns()) - last > self.timeout_ns
+        timeout = self._timeout_of.get(name, self.timeout_ns)
+        return (now_ns if now_ns is not None else time.monotonic_ns()) - last > timeout
 
     def healthy(self) -> dict[str, bool]:
         with self._lock:
@@ -116,7 +135,7 @@ class HealthMonitor:
         changes = []
         with self._lock:
             for name, last in list(self._last_ns.items()):
-                ok = now - last <= self.timeout_ns
+                ok = now - last <= self._timeout_of.get(name, self.timeout_ns)
                 if self._healthy.get(name) != ok:
                     self._healthy[name] = ok
                     if not ok:

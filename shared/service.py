@@ -27,7 +27,7 @@ import psutil
 
 from shared import msgs, topics
 from shared.config import ConfigError, load_dataclass
-from shared.health import HEARTBEAT_PERIOD_S
+from shared.health import HEARTBEAT_PERIOD_OTHER_S, HEARTBEAT_PERIOD_S
 from shared.loop import (
     CycleStats,
     FixedRateLoop,
@@ -145,8 +145,9 @@ class Service:
     def _heartbeat_loop(self) -> None:
         if self.realtime_granted:
             promote_current_thread(REALTIME_WORKER_PRIORITY)
-        hb = msgs.Heartbeat(service=self.name, period_s=HEARTBEAT_PERIOD_S)
-        period_ns = int(HEARTBEAT_PERIOD_S * 1e9)
+        period_s = HEARTBEAT_PERIOD_S if self.realtime_requested else HEARTBEAT_PERIOD_OTHER_S
+        hb = msgs.Heartbeat(service=self.name, period_s=period_s)
+        period_ns = int(period_s * 1e9)
         next_ns = time.monotonic_ns()
         while True:
             next_ns += period_ns

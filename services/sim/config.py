@@ -18,7 +18,7 @@ MODES = ("realtime", "lockstep")
 @dataclasses.dataclass(frozen=True)
 class PhysicsConfig:
     control_rate_hz: float = 1000.0  # state out / command in (one "tick")
-    substeps: int = 2  # mj_step calls per tick: 2 kHz physics with digit.xml's 0.5 ms timestep
+    substeps: int = 1  # mj_step calls per tick: 1 kHz physics with digit.xml's 1 ms timestep
 
     def validate(self) -> None:
         if self.control_rate_hz <= 0.0 or self.substeps < 1:

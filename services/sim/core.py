@@ -1,6 +1,6 @@
 """SimCore: the MuJoCo hardware stand-in, without any transport or clock (Drake-style).
 
-One control tick = apply the torque in force, ``substeps`` mj_step calls (2 x 0.5 ms = 1 ms),
+One control tick = apply the torque in force, ``substeps`` mj_step calls (1 x 1 ms),
 then the crowd (at its own rate) and the fall / collision / goal checks (at theirs). The service
 decides *when* a tick runs (wall clock or lockstep) and what the command is; everything here is
 callable from a test directly and allocates nothing per tick beyond numpy scalars: every array
@@ -17,7 +17,7 @@ Invalid commands (wrong length, NaN/inf) are counted and never applied.
 State timing: positions/velocities are those after the tick. Sensor values (IMU quaternion, gyro,
 accelerometer), the free joint's angular acceleration and the foot contact forces come from
 MuJoCo's forward pass at the start of the last substep (MuJoCo computes accelerations and
-forces before it integrates), i.e. 0.5 ms older - like a real IMU's filter delay. An extra
+forces before it integrates), i.e. one timestep (1 ms) older - like a real IMU's filter delay. An extra
 mj_forward per tick would remove that lag at ~40 us.
 """
 

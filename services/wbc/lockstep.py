@@ -31,11 +31,12 @@ class RobotState:
 
 
 class LockstepSim:
-    """MuJoCo at 2 kHz, the controller called every ``substeps`` physics steps (1 kHz default)."""
+    """MuJoCo at the model's timestep, the controller called every ``substeps`` physics steps
+    (default: as many as make 1 ms, the controller's 1 kHz)."""
 
-    def __init__(self, substeps: int = 2) -> None:
+    def __init__(self, substeps: int | None = None) -> None:
         self.model, self.data = rm.load_mujoco()
-        self.substeps = substeps
+        self.substeps = substeps or max(1, round(0.001 / float(self.model.opt.timestep)))
         self.contacts = ContactReader(self.model)
         self.pelvis_id = self.contacts.pelvis_id
         self._forces = np.zeros(2)

@@ -33,9 +33,10 @@ import pinocchio as pin
 
 import robot_model as rm
 from services.wbc import passivity_kernel as kernel
-from services.wbc.config import OutputGains, PassivityConfig
+from services.wbc.config import OutputGains, PassivityConfig, SwingConfig
 from services.wbc.dynamics import RobotDynamics
 from services.wbc.gait import LEFT, RIGHT
+from services.wbc.swing import SwingTrajectory
 from services.wbc.targets import TaskTargets
 
 _N_ARM = 8
@@ -149,6 +150,17 @@ class PassivityWBC:
             inertia = np.einsum("ij,ik,kj->j", Ainv, dyn.M, Ainv)  # diag(A^-T M A^-1)
             lay.W[:] = lay.kd * inertia
             lay.W[: lay.c_end] = 0.0
+        # Compile (or load from numba's cache) every kernel path now, with this tick's real array
+        # types, so the first control tick does not: a cold compile takes seconds.
+        warm = TaskTargets(q_nominal=np.asarray(rm.STAND_JOINT_Q, dtype=float))
+        q_joint = np.asarray(rm.STAND_JOINT_Q, dtype=float)
+        for n in (2, 1):
+            warm.walking = n == 1
+            if warm.walking:
+                warm.swing_ref = SwingTrajectory(SwingConfig())
+            self.solve((LEFT, RIGHT) if n == 2 else (RIGHT,), LEFT, warm, q_joint, np.zeros_like(q_joint))
+        self.failures = 0
+        self._counts[:] = 0
 
     def _fill_rows(self, lay: _Layout, stance_feet: tuple[int, ...], swing: int) -> None:
         """The rows of A that move (sole Jacobians, CoM Jacobian) and their drifts, straight from

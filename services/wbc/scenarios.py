@@ -81,7 +81,8 @@ def run_scenario(
     stop_on_fall: bool = True,
 ) -> ScenarioResult:
     config = config or WalkingConfig()
-    sim = LockstepSim(substeps=int(round(config.control_dt_s / 0.0005)))
+    sim = LockstepSim()
+    sim.substeps = max(1, round(config.control_dt_s / float(sim.model.opt.timestep)))
     ctrl = WalkingController(config)
     ctrl.configure()
     n_ticks = int(round(scenario.duration_s / sim.control_dt))

@@ -162,19 +162,21 @@ class WbcService(Service):
             self.counters.inc("state_stale_skipped")
             return True
         missed = self.stats.gap_missed(t0)
-        self._q[:] = state.joint_position_rad
-        self._dq[:] = state.joint_velocity_radps
-        self._pos[:] = state.gt_base_position_m
-        self._quat[:] = state.gt_base_quat_wxyz
-        self._linvel[:] = state.gt_base_linvel_world_mps
-        self._angvel[:] = state.gt_base_angvel_body_radps
+        # list() first: upb hands a repeated field to numpy element by element (6 us for 20
+        # values here, 4 us via a list); this runs 1000 times a second
+        self._q[:] = list(state.joint_position_rad)
+        self._dq[:] = list(state.joint_velocity_radps)
+        self._pos[:] = list(state.gt_base_position_m)
+        self._quat[:] = list(state.gt_base_quat_wxyz)
+        self._linvel[:] = list(state.gt_base_linvel_world_mps)
+        self._angvel[:] = list(state.gt_base_angvel_body_radps)
         self._fz[0] = state.left_foot_force_n[2]
         self._fz[1] = state.right_foot_force_n[2]
         self._forward_step_command(t0)
         t_s = state.header.sim_time_s
         tau = self.controller.step(t_s, self._q, self._dq, self._pos, self._quat, self._linvel, self._angvel, self._fz)
         cmd = self._cmd
-        cmd.torque_nm[:] = tau
+        cmd.torque_nm[:] = tau.tolist()  # 2 us; assigning the ndarray converts element by element (5 us)
         cmd.for_tick = state.tick
         self.cmd_pub.publish(
             cmd, cause=state.header, plan=self._step_cmd.header if self._step_cmd else None, sim_time_s=t_s

@@ -48,7 +48,9 @@ def run(seconds: float, speed: float, log_dir: Path, pin: bool = False, listen_c
                 args=["--realtime", "--set", "crowd.scenario=", "--set", f"max_sim_time_s={seconds + 30}"],
                 cpus=[0] if pin else [],
             ),
-            ServiceSpec(name="wbc", module="services.wbc", args=["--realtime"], cpus=[1] if pin else []),
+            ServiceSpec(
+                name="wbc", module="services.wbc", args=["--realtime"], cpus=[1] if pin else [], start_timeout_s=90.0
+            ),
         ],
     )
     env = dict(os.environ)

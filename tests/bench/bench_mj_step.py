@@ -26,7 +26,7 @@ def main() -> None:
     times = np.empty(args.steps)
     s = sim.state
     for k in range(args.steps):
-        if k % 2 == 0:  # controller at 1 kHz, physics at 2 kHz
+        if k % max(1, round(0.001 / sim.model.opt.timestep)) == 0:  # controller at 1 kHz
             sim.data.ctrl[:] = ctrl.step(
                 s.q_joint, s.dq_joint, s.base_pos, s.base_quat_wxyz, s.base_linvel_world, s.base_angvel_body
             )

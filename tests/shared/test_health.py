@@ -8,7 +8,13 @@ import time
 import pytest
 
 from shared import msgs, topics
-from shared.health import STALL_TIMEOUT_S, HealthMonitor
+from shared.health import (
+    HEARTBEAT_PERIOD_OTHER_S,
+    HEARTBEAT_PERIOD_S,
+    STALL_PERIODS,
+    STALL_TIMEOUT_S,
+    HealthMonitor,
+)
 from shared.service import Service
 from shared.transport import Bus
 from tests.conftest import running
@@ -63,8 +69,9 @@ def test_stopped_service_is_reported_stalled(router_endpoint, namespace):
             t_stop = time.monotonic()
         stalled = seen.wait_for(False)
         assert stalled is not None and stalled[1] == "ticker"
-        # reported once the silence exceeded the timeout, not before
-        assert stalled[3] > STALL_TIMEOUT_S
+        # reported once the silence exceeded its timeout (3.5 heartbeat periods), not before
+        assert monitor.timeout_s("ticker") == pytest.approx(STALL_PERIODS * HEARTBEAT_PERIOD_OTHER_S)
+        assert stalled[3] > monitor.timeout_s("ticker") > STALL_TIMEOUT_S
         assert stalled[0] > t_stop
         assert monitor.stale("ticker") and monitor.stalls["ticker"] == 1
         assert not monitor.stale("never-seen") and not monitor.seen("never-seen")
@@ -109,7 +116,8 @@ def test_heartbeat_carries_progress_and_foreign_names_are_dropped(router_endpoin
             time.sleep(0.5)
             fake.publish(msgs.Heartbeat(service="someone-else"))
             time.sleep(0.2)
-        assert len(beats) >= 10
+        assert len(beats) >= 5  # a service without --realtime beats at 10 Hz
+        assert {b.period_s for b in beats if b.service == "ticker"} == {HEARTBEAT_PERIOD_OTHER_S}
         cycles = [b.loop_cycles for b in beats if b.service == "ticker"]
         assert cycles == sorted(cycles) and cycles[-1] > cycles[0]
         assert watcher.counters.get(f"{watcher.key('health/ticker')}:rejected") == 1
@@ -144,3 +152,29 @@ def test_a_paused_monitor_defers_its_verdict_instead_of_reporting_everyone(route
         changes = monitor.check(grace_end)
         assert [(n, ok) for n, ok, _ in changes] == [("b", False)]  # b is really silent: reported
         assert monitor.stalls == {"b": 1}
+
+
+def test_timeout_follows_the_heartbeat_period_and_a_forged_period_is_dropped(router_endpoint, namespace):
+    """A 20 ms heartbeat (a real-time loop) is judged after 75 ms, a 100 ms one after 350 ms; a
+    heartbeat claiming a period no service uses (to stretch its verdict) is rejected and counted."""
+    watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
+    monitor = HealthMonitor(watcher)
+    senders = [Bus(name, namespace=namespace, router=router_endpoint) for name in ("fast", "slow", "forged")]
+    try:
+        fast, slow, forged = (b.publisher(topics.heartbeat(b.name)) for b in senders)
+        time.sleep(0.3)
+        fast.publish(msgs.Heartbeat(service="fast", period_s=HEARTBEAT_PERIOD_S))
+        slow.publish(msgs.Heartbeat(service="slow", period_s=HEARTBEAT_PERIOD_OTHER_S))
+        forged.publish(msgs.Heartbeat(service="forged", period_s=1e9))
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and not (monitor.seen("fast") and monitor.seen("slow")):
+            time.sleep(0.01)
+        assert monitor.timeout_s("fast") == pytest.approx(STALL_TIMEOUT_S)
+        assert monitor.timeout_s("slow") == pytest.approx(STALL_PERIODS * HEARTBEAT_PERIOD_OTHER_S)
+        time.sleep(0.1)
+        assert not monitor.seen("forged")
+        assert watcher.counters.get(f"{watcher.key('health/*')}:rejected") == 1
+    finally:
+        for b in senders:
+            b.close()
+        watcher.close()
