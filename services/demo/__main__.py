@@ -51,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ID",
         help="with --dataset: Digit takes this pedestrian's place (their start, their goal; left out of the replay)",
     )
+    ap.add_argument("--controller", choices=("passivity", "qp"), default="", help="WBC law (default: passivity)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     try:
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         time_limit_s=args.duration,
         dataset=args.dataset,
         dataset_start_s=args.dataset_start,
+        controller=args.controller,
     )
     if args.replace_ped is not None:
         try:

@@ -66,6 +66,8 @@ class EpisodeSpec:
     # so episodes differ between machines) the planner takes to load while the robot stands;
     # for an ETH/UCY substitution that puts the replayed people seconds ahead of the robot.
     start_sim_last: bool = True
+    #: the WBC's whole-body law ("passivity" | "qp"); empty: the service's default
+    controller: str = ""
 
     def substituting(self, sub: Substitution) -> EpisodeSpec:
         """This spec with Digit in ``sub``'s pedestrian's place (paper Sec. IV-C): their start
@@ -177,6 +179,8 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
             args = ["--set", "service.yield_when_infeasible=false"]
         elif s.name == "wbc":
             args = ["--realtime"] if spec.mode == "realtime" else []
+            if spec.controller:
+                args += ["--set", f'walking.controller="{spec.controller}"']
         elif s.name == "planner":
             args = ["--set", f'model_path="{spec.model_path()}"', "--set", f"seed={spec.seed}"]
         elif s.name == "goal":
@@ -334,6 +338,7 @@ class EpisodeMonitor:
                     "window": lat.window,
                 }
         r.success = r.goal_reached and r.falls == 0 and r.collisions == 0
+        r.degradation = degradation_report(self.diag)
         return r
 
 
@@ -410,6 +415,37 @@ def run_episode(
     if getattr(monitor, "robot_xy", None):
         save_trace(monitor, out_dir / "trace.npz")
     return result, monitor
+
+
+def degradation_report(diag: dict[str, msgs.Diagnostics]) -> list[str]:
+    """What the services' own counters say went wrong in real time (empty when nothing did)."""
+
+    def counters(name: str) -> dict[str, int]:
+        d = diag.get(name)
+        return {c.name: c.value for c in d.counters} if d else {}
+
+    out = []
+    wbc, sim, mpc = counters("wbc"), counters("sim"), counters("mpc")
+    if wbc.get("rt_trips"):
+        out.append(
+            f"wbc: real time lost {wbc['rt_trips']} time(s): step commands held back, the robot stood "
+            f"({wbc.get('rt_degraded_windows', 0) * 0.5:.1f} s degraded, {wbc.get('step_command_held_rt', 0)} held)"
+        )
+    if wbc.get("state_stale_skipped", 0) > 50:
+        out.append(f"wbc: {wbc['state_stale_skipped']} robot states arrived stale (> 2 ms old) and were skipped")
+    if wbc.get("step_command_late", 0) > 5:
+        out.append(
+            f"wbc: {wbc['step_command_late']} step commands arrived after their step had started (MPC late), "
+            f"{wbc.get('step_commands_applied', 0)} applied"
+        )
+    ticks = sim.get("ticks", 0)
+    if ticks and sim.get("missed_commands", 0) > 0.05 * ticks:
+        out.append(f"sim: {100 * sim['missed_commands'] / ticks:.0f} % of ticks without a fresh joint command")
+    if sim.get("damping_ticks", 0) > 100:
+        out.append(f"sim: {sim['damping_ticks']} ticks in damping (no commands for 20 ms)")
+    if mpc.get("solver_failed", 0):
+        out.append(f"mpc: {mpc['solver_failed']} failed solves")
+    return out
 
 
 def cpu_share_between(a: tuple[float, dict[str, float]], b: tuple[float, dict[str, float]]) -> dict[str, float]:

@@ -37,6 +37,7 @@ import robot_model as rm
 from services.wbc.config import WalkingConfig
 from services.wbc.controller import WalkingController
 from services.wbc.gait import GaitMode as CtrlMode
+from services.wbc.rt_guard import RtGuard, RtGuardConfig
 from shared import msgs, topics
 from shared.limits import load_limits
 from shared.service import Service
@@ -57,6 +58,9 @@ class WbcServiceSettings:
     # for its tick, stretched a 50 ms outage by another 25 ms of late commands. 0 = off (needed
     # when sim and WBC do not share CLOCK_MONOTONIC, i.e. run on different hosts).
     max_state_age_s: float = 0.002
+    #: real time only: hold step commands back (the robot stops and stands) while too many states
+    #: arrive stale (services/wbc/rt_guard.py)
+    rt_guard: RtGuardConfig = RtGuardConfig()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +110,7 @@ class WbcService(Service):
         self.controller.configure()
         age = self.config.service.max_state_age_s
         self._max_state_age_ns = int(age * 1e9) if (self.realtime_requested and age > 0) else 0
+        self._guard = RtGuard(self.config.service.rt_guard) if self._max_state_age_ns else None
         nj = rm.NUM_JOINTS
         self._q = np.zeros(nj)
         self._dq = np.zeros(nj)
@@ -158,9 +163,14 @@ class WbcService(Service):
         if state.tick < self._last_tick:
             self._on_sim_restart()
         self._last_tick = state.tick
-        if self._max_state_age_ns and t0 - state.header.stamp_ns > self._max_state_age_ns:
-            self.counters.inc("state_stale_skipped")
-            return True
+        if self._max_state_age_ns:
+            stale = t0 - state.header.stamp_ns > self._max_state_age_ns
+            change = self._guard.observe(t0, stale)
+            if change:
+                self._on_guard_change(change, state.header.sim_time_s)
+            if stale:
+                self.counters.inc("state_stale_skipped")
+                return True
         missed = self.stats.gap_missed(t0)
         # list() first: upb hands a repeated field to numpy element by element (6 us for 20
         # values here, 4 us via a list); this runs 1000 times a second
@@ -186,6 +196,17 @@ class WbcService(Service):
         self._maybe_publish_gait(t1, t_s, state, (t1 - t0) / 1e3)
         return True
 
+    def _on_guard_change(self, change: int, sim_time_s: float) -> None:
+        g = self._guard
+        if change > 0:
+            self.counters.inc("rt_trips")
+            self.state = "degraded"
+            text = f"real time lost ({g.last_reason} in {g.config.window_s:.1f} s): holding step commands, standing"
+        else:
+            self.state = "active"
+            text = f"real time back ({g.config.recover_windows} good windows): step commands flow again"
+        self.emit_event(msgs.EventType.EVENT_MODE_CHANGE, text, float(change > 0), sim_time_s=sim_time_s)
+
     def _on_sim_restart(self) -> None:
         # the old gait (phase, stance foot, pending command) belongs to a world that is gone
         self.controller.reset()
@@ -197,6 +218,11 @@ class WbcService(Service):
     def _forward_step_command(self, now_ns: int) -> None:
         cmd = self._step_cmd
         if cmd is None or cmd.header.seq == self._step_cmd_forwarded_seq:
+            return
+        if self._guard is not None and self._guard.degraded:
+            # the loop is losing real time: walk in place, then stand (rt_guard.py)
+            self._step_cmd_forwarded_seq = cmd.header.seq
+            self.counters.inc("step_command_held_rt")
             return
         if (now_ns - self._step_cmd_arrival_ns) * 1e-9 > self.config.service.step_command_timeout_s:
             self.counters.inc("step_command_stale")
@@ -247,4 +273,8 @@ class WbcService(Service):
 
     def extra_counters(self) -> dict[str, int]:
         st = self.controller.status
-        return {"qp_failures": st.qp_failures, "steps": st.step_count}
+        out = {"law_failures": st.qp_failures, "steps": st.step_count, "saturated_joints": st.saturated_joints}
+        if self._guard is not None:
+            out["rt_degraded"] = int(self._guard.degraded)
+            out["rt_degraded_windows"] = self._guard.degraded_windows
+        return out
