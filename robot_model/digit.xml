@@ -28,7 +28,7 @@
        times stiffer friction than normal impedance stops that, as on a real floor -->
   <!-- timestep 1 ms (1 kHz physics, one mj_step per control tick): half the sim's physics CPU of
        0.5 ms (44 vs 108 us per tick on the slow machines of this kind), the walking suite passes
-       with both whole-body laws; WALKING.md-style contact (implicitfast, solref 0.005 = 5 dt) holds -->
+       with both whole-body laws; the contact (implicitfast, solref 0.005 = 5 timesteps) still holds -->
   <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81" cone="pyramidal" solver="Newton"
           iterations="50" ls_iterations="20" impratio="10"/>
 

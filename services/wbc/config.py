@@ -129,7 +129,7 @@ class PassivityConfig:
     swing_position: OutputGains = OutputGains(25.0, 25.0)  # QP 625 / 50
     swing_orientation: OutputGains = OutputGains(50.0, 50.0)  # QP 2500 / 100
     arm_posture: OutputGains = OutputGains(5.0, 5.0)  # QP 25 / 10
-    #: ankle actuation (WALKING.md sec. 2): the CoM's horizontal acceleration while walking is the LIP's
+    #: ankle actuation (docs/PASSIVITY.md): the CoM's horizontal acceleration while walking is the LIP's
     #: plus (g/H) kv (v_des - v) along the heading (kv in s); the stance ankle torques that needs are
     #: held inside the CoP box below
     #: 0.2 s and +/-8 cm: with 0 (a passive ankle, pure ALIP) or +/-2 cm, 150 N sagittal pushes fell

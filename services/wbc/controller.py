@@ -1,4 +1,9 @@
-"""Walking controller: ALIP foot placement + TSID-style whole-body QP, one ``step()`` per 1 kHz tick.
+"""Walking controller: ALIP foot placement + a whole-body law, one ``step()`` per 1 kHz tick.
+
+The whole-body law is configuration (``WalkingConfig.controller``): ``"passivity"`` (default,
+passivity.py, docs/PASSIVITY.md) or ``"qp"`` (the TSID-style QP, wbc_qp.py). This class owns
+what both share: gait, ALIP, swing, commands, torque blending; it hands the law a ``TaskTargets``
+(targets.py) per tick.
 
 Per tick (WALKING.md sec. 5 "Loop" and sec. 6):
   1. state -> Pinocchio q, v (robot_model conversion) -> RobotDynamics (M, h, Jacobians, drifts, CoM, L).
@@ -6,18 +11,17 @@ Per tick (WALKING.md sec. 5 "Loop" and sec. 6):
      At each touchdown the per-step speed integrator is updated and the next step command consumed.
   3. ALIP (alip.py): L about the stance sole from the centroidal momentum, in the stance-heading frame;
      one-step-ahead placement recomputed every tick, frozen in the last 0.05 s.
-  4. references: pelvis orientation PD (roll, pitch = 0; yaw = mean foot yaw), CoM height PD,
-     CoM horizontal LIP feedforward (g/H)(c - p_stance), swing foot (swing.py) PD + feedforward,
-     posture PD about the stand pose.
-  5. QP (wbc_qp.py) -> torques, blended after a contact switch (gait.py). Why a TSID-style QP
-     rather than the paper's passivity-based controller: see the wbc_qp.py docstring.
+  4. targets: pelvis orientation (roll, pitch = 0; yaw = mean foot yaw), CoM height, CoM horizontal
+     LIP acceleration (g/H)(c - p_stance) (+ the ankle's velocity feedback), swing foot (swing.py),
+     posture about the stand pose; each law adds its own feedback.
+  5. the law -> torques, blended after a contact switch (gait.py).
   6. Step-time adaptation only while an ALIP placement clamp is active (_adapt_step_time); this is
      what recovers from 150 N lateral pushes towards the stance side.
 
 Commands: ``set_step_command(v, dtheta)`` applies to the next step that starts (the heading change
 once); the half step that starts a walk from a stand is always in place. A step that starts with
 no new command walks in place; after ``stand_timeout_s`` without a command the robot stops at the
-next touchdown and stands on both feet (double-support QP).
+next touchdown and stands on both feet (double support).
 Only actuator torques within limits leave this class.
 """
 
@@ -126,6 +130,7 @@ class WalkingController:
         self._v_cmd_step = 0.0  # command applied to the current step
         self._v_cmd_prev_step = 0.0  # ... and to the step before it (the speed loop's reference)
         self._pending: tuple[float, float] | None = None
+        self._stand_at: float | None = None  # request_stand: stand at the first touchdown after this time
         self._t_last_command = -math.inf
         self._t = 0.0
         self._started = False
@@ -140,6 +145,17 @@ class WalkingController:
         """
         self._pending = (float(v_sagittal_mps), float(heading_change_rad))
         self._t_last_command = self._t
+
+    def request_stand(self, after_s: float) -> None:
+        """Stop and stand soon (the service's real-time guard): the next step walks in place and
+        the robot stands at the first touchdown ``after_s`` after this, whatever commands say
+        meanwhile, until ``resume()``. Two steps in place take a 0.7 m/s walk to rest."""
+        self._stand_at = self._t + after_s
+        self._pending = None
+
+    def resume(self) -> None:
+        """Commands rule again."""
+        self._stand_at = None
 
     # ------------------------------------------------------------------ main tick
     def step(
@@ -171,7 +187,7 @@ class WalkingController:
 
         # ---- mode and step transitions ----
         if gait.mode == GaitMode.STAND:
-            if self._pending is not None:
+            if self._pending is not None and self._stand_at is None:
                 self._start_walking(t)
         else:
             gait.update_phase(t)
@@ -189,7 +205,7 @@ class WalkingController:
             tau = self.law.solve(_BOTH_FEET, LEFT, self.targets, q_joint, dq_joint)
         beta = gait.blend_weight(t)
         if beta < 1.0:
-            # torque blending after a contact switch (WALKING.md sec. 5 pitfall 2); both ends are
+            # torque blending after a contact switch (impacts); both ends are
             # within the limits (the laws clip), so their convex combination is too
             np.multiply(tau, beta, out=self.torques)
             self.torques += (1.0 - beta) * self._tau_at_switch
@@ -237,6 +253,9 @@ class WalkingController:
         rec.heading_rad = self._heading_frame
         self._tau_at_switch[:] = self.torques
         stale = t - self._t_last_command > self.config.gait.stand_timeout_s
+        if self._stand_at is not None and t >= self._stand_at:
+            self._pending = None  # stand requested: whatever commands say
+            stale = True
         if stale and self._pending is None:
             gait.stop(t)
             gait.step_count += 1
@@ -248,7 +267,7 @@ class WalkingController:
     def _begin_step(self, t: float, consume_command: bool = True) -> None:
         """A new single-support step starts: consume the command, reset the swing start."""
         gait, dyn, cfg = self.gait, self.dyn, self.config
-        if consume_command and self._pending is not None:
+        if consume_command and self._pending is not None and self._stand_at is None:
             v_cmd, dtheta = self._pending
             self._pending = None
             lim = cfg.alip.max_heading_change_rad
@@ -304,7 +323,7 @@ class WalkingController:
         # ---- swing foot ----
         sw_ref = self.swing
         sw_ref.evaluate(s, self._target_xy, p_st[2], self._swing_yaw_target, gait.phase_rate)
-        # ---- CoM: LIP horizontally (WALKING.md sec. 6), height H ----
+        # ---- CoM: LIP horizontally, height H ----
         tg.walking = True
         tg.stance, tg.swing = stance, swing
         tg.com_height_m = H

@@ -4,7 +4,7 @@ Pinocchio's convention (robot_model conversion).
 ``update(q, v)``: mass matrix, nonlinear effects, (optionally) the Coriolis matrix, CoM with its
 Jacobian and drift, centroidal momentum, pelvis and sole poses. ``prepare_feet(stance, swing)``:
 the sole Jacobians and drifts (Jdot v: Pinocchio's classical acceleration at zero joint
-acceleration, WALKING.md sec. 5) only for what this tick uses: LOCAL (sole frame, contact
+acceleration) only for what this tick uses: LOCAL (sole frame, contact
 wrenches) for the stance soles, LOCAL_WORLD_ALIGNED (swing task) for the swing sole.
 
 Cost matters more than elegance here: on the slow machines of this kind every Python-level call
@@ -49,8 +49,8 @@ class RobotDynamics:
         self.drift_foot_local = np.zeros((2, 6))
         self.drift_foot_world = np.zeros((2, 6))
         self._l_point = np.zeros(3)
-        # Pinocchio 4.1 fills the whole of data.M; older versions only its upper triangle (WALKING.md
-        # sec. 6). Check once, on a generic state, and mirror per tick only if needed.
+        # Pinocchio 4.1 fills the whole of data.M; older versions only its upper triangle.
+        # Check once, on a generic state, and mirror per tick only if needed.
         q0 = pin.randomConfiguration(self.model, -np.ones(self.model.nq), np.ones(self.model.nq))
         pin.crba(self.model, self.data, q0)
         self._mirror = not np.allclose(self.data.M, self.data.M.T)

@@ -5,8 +5,8 @@ machine kind the host deschedules a busy vCPU for 25-180 ms and a saturated mach
 sim's states arrive late. The controller then answers old states, and the steps go wrong: the
 robot stepped in place and fell. Standing on both feet tolerates late torques much better than
 single support does. So while too many states arrive stale, the service stops passing step
-commands on. The controller then walks in place and, after its command timeout, stands at the
-next touchdown. When the loop has been healthy again for a while, commands flow again.
+commands on and asks the controller to stand: two steps in place, then double support
+(WalkingController.request_stand). When the loop has been healthy again for a while, commands flow again.
 
 The judgement is made per window of ``window_s`` of wall time:
 - the window is **bad** if more than ``bad_fraction`` of its states were older than the age limit
@@ -29,7 +29,9 @@ class RtGuardConfig:
     bad_fraction: float = 0.25
     good_fraction: float = 0.05
     max_gap_s: float = 0.15  # the host alone stalls a vCPU 25-107 ms at times; longer is a real outage
-    recover_windows: int = 4  # 2 s of good windows before walking again
+    #: 5 s of good windows before walking again: on this host bad spells come back within seconds,
+    #: and a trip while walking has only ~2 steps to stop
+    recover_windows: int = 10
 
     def validate(self) -> None:
         if not (self.window_s > 0.0 and self.max_gap_s > 0.0 and self.recover_windows >= 1):

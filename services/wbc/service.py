@@ -61,6 +61,9 @@ class WbcServiceSettings:
     #: real time only: hold step commands back (the robot stops and stands) while too many states
     #: arrive stale (services/wbc/rt_guard.py)
     rt_guard: RtGuardConfig = RtGuardConfig()
+    #: ... and stand this long after the guard trips (two steps in place, instead of the 2 s
+    #: command timeout: single support is what a 20-50 ms torque outage knocks over)
+    rt_stand_after_s: float = 0.7
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,9 +204,11 @@ class WbcService(Service):
         if change > 0:
             self.counters.inc("rt_trips")
             self.state = "degraded"
+            self.controller.request_stand(self.config.service.rt_stand_after_s)
             text = f"real time lost ({g.last_reason} in {g.config.window_s:.1f} s): holding step commands, standing"
         else:
             self.state = "active"
+            self.controller.resume()
             text = f"real time back ({g.config.recover_windows} good windows): step commands flow again"
         self.emit_event(msgs.EventType.EVENT_MODE_CHANGE, text, float(change > 0), sim_time_s=sim_time_s)
 

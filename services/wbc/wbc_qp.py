@@ -1,13 +1,10 @@
 """TSID-style whole-body QP (WALKING.md sec. 5 "Low level" and sec. 6 "Walking controller that worked").
 
-Why a QP and not the paper's passivity-based controller: WALKING.md sec. 2 documents the PBC only
-through implementations that rely on a stance foot pinned by the constraint, a reordering into
-controlled coordinates and joint PD on top; the paper's own equations could not be retrieved. On our
-serial model the TSID-style QP is the variant verified on this machine (sec. 6): it enforces the same
-contact-consistent dynamics as the PBC's Schur complement (floating-base rows + contact acceleration
-constraint), and in addition respects torque limits, friction, the CoP box and the yaw-moment limit
-explicitly, which the PBC can only clip after the fact. The task-space PD terms play the role of the
-PBC's output PD.
+One of the two whole-body laws (``walking.controller = "qp"``; the default is the passivity law,
+passivity.py, docs/PASSIVITY.md). It enforces torque limits, friction, the CoP box and the yaw-moment
+limit as QP constraints where the passivity law meets them in closed form; it costs ~2.5x the CPU
+per tick (robot_model/STATUS.md, ``./stack bench-wbc``). ``QpLaw`` turns the shared targets into the
+task accelerations below with PD gains (QpConfig).
 
 Decision variables x = [qdd (nv), w_1 (6), ..., w_nc (6)], w = sole wrench [f; m] in the sole frame.
 Joint torques are eliminated: tau = M_j qdd + h_j - sum J_c,j^T w.
@@ -309,7 +306,7 @@ class QpLaw:
             self._tmp3[:] = (0.0, 0.0, ref.yaw_rate)
             acc[3:6] = go.kp * err + go.kd * (self._tmp3 - vel_w[3:6])
             acc[5] += ref.yaw_acc
-            refs.com_acc[0] = t.com_lip_acc[0]  # LIP feedforward only (WALKING.md sec. 6)
+            refs.com_acc[0] = t.com_lip_acc[0]  # LIP feedforward only
             refs.com_acc[1] = t.com_lip_acc[1]
             refs.com_weights[0] = refs.com_weights[1] = cfg.com_horizontal_weight
         else:

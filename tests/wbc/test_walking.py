@@ -189,3 +189,35 @@ def test_parks_a_minute_then_turns_back(cfg: WalkingConfig):
     run(0.4 * (len(leave) + 4), list(leave))
     turned = math.degrees(math.remainder(ctrl.heading_des - heading_in, 2 * math.pi))
     assert abs(abs(turned) - 180.0) < 5.0, turned
+
+
+def test_request_stand_stops_a_fast_walk_within_two_steps_and_resume_walks_again(cfg: WalkingConfig):
+    """The real-time guard's stop: from 0.6 m/s, stand within ~1 s and stay up; then walk on."""
+    from services.wbc.controller import WalkingController
+    from services.wbc.lockstep import LockstepSim, walking_tick
+    from tests.wbc.helpers import assert_standing
+
+    ctrl = WalkingController(cfg)
+    ctrl.configure()
+    sim = LockstepSim()
+    sent = -1
+
+    def run(seconds: float, v: float | None) -> None:
+        nonlocal sent
+        for _ in range(int(round(seconds / sim.control_dt))):
+            if v is not None and ctrl.status.step_count != sent:
+                ctrl.set_step_command(v, 0.0)  # the MPC keeps asking for speed
+                sent = ctrl.status.step_count
+            sim.step(walking_tick(ctrl, sim))
+            assert_standing(sim)
+
+    run(4.0, 0.6)
+    assert ctrl.status.mode == 1 and np.linalg.norm(sim.com_velocity()[:2]) > 0.3
+    ctrl.request_stand(0.7)
+    run(1.6, 0.6)  # commands keep coming; they do not restart the walk
+    assert ctrl.status.mode == 0, "still walking 1.6 s after request_stand"
+    run(2.0, 0.6)
+    assert ctrl.status.mode == 0 and np.linalg.norm(sim.com_velocity()[:2]) < 0.05
+    ctrl.resume()
+    run(2.0, 0.3)
+    assert ctrl.status.mode == 1
