@@ -134,7 +134,7 @@ class RenderConfig:
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
     mode: str = "realtime"  # "realtime" (wall-clock paced) or "lockstep" (advance on each command)
-    pose_rate_hz: float = 50.0  # BasePose
+    pose_rate_hz: float = 25.0  # BasePose (planner at 2.5 Hz, goal checks, viz; each message costs its subscribers CPU)
     fall_check_rate_hz: float = 100.0
     max_sim_time_s: float = 0.0  # stop after this much sim time (0 = run until stopped)
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)

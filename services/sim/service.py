@@ -3,7 +3,7 @@
 Ports (keys below the robot namespace, shared/topics.py):
   subscribes  cmd/joint    JointCommand   torques for the next tick (``for_tick`` = state tick answered)
   publishes   state/robot  RobotState     every tick (1 kHz)
-              state/pose   BasePose       50 Hz (ground truth)
+              state/pose   BasePose       25 Hz (ground truth)
               crowd/state  CrowdState     10 Hz
               viz/scene    SceneUpdate    10 Hz (Foxglove: pedestrian cylinders, robot, goal)
               events/sim   Event          fall, robot-pedestrian collision, damping on/off, goal, ...

@@ -3,7 +3,7 @@
 Ports:
   in:  ``state/robot`` (1 kHz, drives the loop), ``plan/step`` (step commands from the MPC)
   out: ``cmd/joint`` (every state, ``for_tick`` = the state's tick, cause = the state's header,
-       plan = the step command in force), ``gait/status`` (100 Hz and at every touchdown)
+       plan = the step command in force), ``gait/status`` (25 Hz and at every touchdown)
 Rate: input-driven; the controller runs inline on Zenoh's receive thread (no hand-off).
 
 Failure behaviour (ARCHITECTURE.md): no fresh state -> no command (the sim's damping takes over);
@@ -48,7 +48,9 @@ DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
 
 @dataclasses.dataclass(frozen=True)
 class WbcServiceSettings:
-    gait_status_rate_hz: float = 100.0
+    #: and at every touchdown. 25 Hz: the MPC re-plans at 10 Hz and at touchdowns; every message
+    #: costs its four subscribers ~0.15 ms of CPU each on this machine kind
+    gait_status_rate_hz: float = 25.0
     step_command_timeout_s: float = 1.0
     budget_us: float = 600.0  # per-tick compute budget counted as a miss when exceeded
     stop_forward_min_mps: float = 0.05  # STOP commands are forwarded while the MPC plans faster than this

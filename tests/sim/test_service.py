@@ -41,8 +41,8 @@ def test_lockstep_is_deterministic_over_zenoh(router_endpoint: str, namespace: s
     assert len(set(first.values())) == len(first)
     for c in (c1, c2):
         assert c["ticks"] == LOCKSTEP_TICKS and c["missed_commands"] == 0 and c["free_run_ticks"] == 0
-    # Decimated topics at their rates: pose 50 Hz, crowd and scene 10 Hz.
-    assert c1["pose"] == LOCKSTEP_TICKS // 20 and c1["crowd"] == c1["scene"] == LOCKSTEP_TICKS // 100
+    # Decimated topics at their rates: pose 25 Hz (ticks 20, 60, ...), crowd and scene 10 Hz.
+    assert c1["pose"] == (LOCKSTEP_TICKS + 20) // 40 and c1["crowd"] == c1["scene"] == LOCKSTEP_TICKS // 100
 
 
 def test_bad_commands_are_rejected_counted_and_never_applied(router_endpoint: str, namespace: str) -> None:
