@@ -74,6 +74,7 @@ class GaitStatus:
     qp_failures: int = 0
     saturated_joints: int = 0
     step_retimes: int = 0  # ticks on which the step time was adapted (lateral clamps, pushes)
+    law_fallbacks: int = 0  # ticks the QP re-solved because the passivity law saturated (config)
 
 
 class WalkingController:
@@ -93,6 +94,12 @@ class WalkingController:
         )
         #: the QP itself (controller = "qp" only): tests and benchmarks look inside it
         self.qp = self.law.qp if isinstance(self.law, QpLaw) else None
+        #: passivity: the QP re-solves a tick whose closed-form torques saturate many joints
+        n_fb = cfg.passivity.qp_fallback_saturated_joints if passivity else 0
+        self._fallback = QpLaw(cfg.qp, self.dyn, g) if n_fb > 0 else None
+        self._fallback_at = n_fb
+        self.fallback_ticks = 0
+        self._applied_law: QpLaw | PassivityWBC = self.law
         self.alip = AlipPlanner(cfg.alip, self.dyn.mass, cfg.gait.step_time_s, cfg.gait.step_width_m)
         nj = rm.NUM_JOINTS
         self.q_nominal = np.asarray(rm.STAND_JOINT_Q, dtype=float)
@@ -199,10 +206,17 @@ class WalkingController:
         # ---- targets and the whole-body law ----
         if gait.mode == GaitMode.WALK:
             self._walking_targets(t)
-            tau = self.law.solve((gait.stance,), gait.swing, self.targets, q_joint, dq_joint)
+            feet, swing = (gait.stance,), gait.swing
         else:
             self._standing_targets()
-            tau = self.law.solve(_BOTH_FEET, LEFT, self.targets, q_joint, dq_joint)
+            feet, swing = _BOTH_FEET, LEFT
+        law = self.law
+        tau = law.solve(feet, swing, self.targets, q_joint, dq_joint)
+        if self._fallback is not None and law.saturated_joints >= self._fallback_at:
+            law = self._fallback
+            tau = law.solve(feet, swing, self.targets, q_joint, dq_joint)
+            self.fallback_ticks += 1
+        self._applied_law = law
         beta = gait.blend_weight(t)
         if beta < 1.0:
             # torque blending after a contact switch (impacts); both ends are
@@ -393,7 +407,8 @@ class WalkingController:
         st.swing_target_y = float(self._target_xy[1])
         st.heading_des_rad = self.heading_des
         st.qp_failures = self.law.failures
-        st.saturated_joints = self.law.saturated_joints
+        st.saturated_joints = self._applied_law.saturated_joints
+        st.law_fallbacks = self.fallback_ticks
         st.step_retimes = self.step_retimes
 
 

@@ -280,7 +280,12 @@ class WbcService(Service):
 
     def extra_counters(self) -> dict[str, int]:
         st = self.controller.status
-        out = {"law_failures": st.qp_failures, "steps": st.step_count, "saturated_joints": st.saturated_joints}
+        out = {
+            "law_failures": st.qp_failures,
+            "law_fallbacks": st.law_fallbacks,
+            "steps": st.step_count,
+            "saturated_joints": st.saturated_joints,
+        }
         if self._guard is not None:
             out["rt_degraded"] = int(self._guard.degraded)
             out["rt_degraded_windows"] = self._guard.degraded_windows

@@ -122,3 +122,32 @@ def test_kernel_rotation_error_matches_pinocchio_log3():
         Rz = pin.exp3(np.array([0.0, 0.0, yaw]))
         kernel.log3_err(R, yaw, out, 0)
         np.testing.assert_allclose(out, pin.log3(R @ Rz.T), atol=1e-9)
+
+
+def test_saturating_ticks_are_re_solved_by_the_qp():
+    """A tick on which the closed form saturates qp_fallback_saturated_joints joints is solved by
+    the QP instead (its torques are the ones applied); with 0 there is no fallback."""
+    cfg = dataclasses.replace(
+        PASSIVITY, passivity=dataclasses.replace(PASSIVITY.passivity, qp_fallback_saturated_joints=1)
+    )
+    sim = LockstepSim()
+    ctrl = WalkingController(cfg)
+    ctrl.configure()
+    last = -1
+    for _ in range(int(4.0 / sim.control_dt)):
+        if sim.time > 0.3 and ctrl.status.step_count != last:
+            ctrl.set_step_command(0.6, 0.0)
+            last = ctrl.status.step_count
+        t = sim.time
+        tau = walking_tick(ctrl, sim)
+        if ctrl._applied_law is not ctrl.law and ctrl.gait.blend_weight(t) >= 1.0:
+            np.testing.assert_array_equal(tau, ctrl._fallback.qp.torques)  # the QP's, not the clipped closed form
+        sim.step(tau)
+        assert not sim.fall_status().fallen
+    assert ctrl.fallback_ticks > 0 and ctrl.status.law_fallbacks == ctrl.fallback_ticks
+    off = dataclasses.replace(
+        PASSIVITY, passivity=dataclasses.replace(PASSIVITY.passivity, qp_fallback_saturated_joints=0)
+    )
+    c2 = WalkingController(off)
+    c2.configure()
+    assert c2._fallback is None
