@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         metavar="ID",
         help="with --dataset: Digit takes this pedestrian's place (their start, their goal; left out of the replay)",
     )
-    ap.add_argument("--controller", choices=("passivity", "qp"), default="", help="WBC law (default: qp)")
+    ap.add_argument("--controller", choices=("passivity", "qp"), default="", help="WBC law (default: passivity)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     try:

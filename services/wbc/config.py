@@ -164,11 +164,12 @@ CONTROLLERS = ("passivity", "qp")
 
 @dataclass(frozen=True)
 class WalkingConfig:
-    #: the whole-body law: "qp" (TSID-style QP, wbc_qp.py) or "passivity" (closed form, passivity.py).
-    #: Both pass the walking suite; the passivity law costs 0.42x the QP's CPU per tick. The QP is
-    #: the default because in the live stack it reached the goal in 10 of 10 demos without a fall
-    #: (fresh clone, this machine kind), the passivity law fell in 3 of 19 (robot_model/STATUS.md)
-    controller: str = "qp"
+    #: the whole-body law: "passivity" (closed form, passivity.py) or "qp" (TSID-style QP, wbc_qp.py).
+    #: Both pass the walking suite; the passivity law costs 0.42x the QP's CPU per tick, and with the
+    #: QP the whole stack overloads this machine kind: the recorder fell behind and the soak and
+    #: recorder-kill tests failed. In live demos the QP did not fall (0 of 14) where the passivity law
+    #: fell in 3 of 19 (robot_model/STATUS.md): ``--controller qp`` for the demo when CPU allows.
+    controller: str = "passivity"
     control_dt_s: float = 0.001
     gait: GaitConfig = field(default_factory=GaitConfig)
     alip: AlipConfig = field(default_factory=AlipConfig)

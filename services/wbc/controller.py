@@ -1,7 +1,7 @@
 """Walking controller: ALIP foot placement + a whole-body law, one ``step()`` per 1 kHz tick.
 
-The whole-body law is configuration (``WalkingConfig.controller``): ``"qp"`` (default, the
-TSID-style QP, wbc_qp.py) or ``"passivity"`` (passivity.py, docs/PASSIVITY.md). This class owns
+The whole-body law is configuration (``WalkingConfig.controller``): ``"passivity"`` (default,
+passivity.py, docs/PASSIVITY.md) or ``"qp"`` (the TSID-style QP, wbc_qp.py). This class owns
 what both share: gait, ALIP, swing, commands, torque blending; it hands the law a ``TaskTargets``
 (targets.py) per tick.
 

@@ -1,7 +1,7 @@
 """TSID-style whole-body QP (WALKING.md sec. 5 "Low level" and sec. 6 "Walking controller that worked").
 
-One of the two whole-body laws (``walking.controller = "qp"``, the default; the other is the
-passivity law, passivity.py, docs/PASSIVITY.md). It enforces torque limits, friction, the CoP box and the yaw-moment
+One of the two whole-body laws (``walking.controller = "qp"``; the default is the passivity law,
+passivity.py, docs/PASSIVITY.md). It enforces torque limits, friction, the CoP box and the yaw-moment
 limit as QP constraints where the passivity law meets them in closed form; it costs ~2.5x the CPU
 per tick (robot_model/STATUS.md, ``./stack bench-wbc``). ``QpLaw`` turns the shared targets into the
 task accelerations below with PD gains (QpConfig).
