@@ -2,7 +2,7 @@
 
     python -m services.evaluate [--scenarios head_on,crossing,...] [--planners stl,nostl]
                                 [--seeds 5] [--workers 2] [--time-limit 60] [--out logs/eval-...]
-    python -m services.evaluate --dataset /work/shared/datasets/eth_ucy [--splits eth,hotel,...]
+    python -m services.evaluate --dataset $ETH_UCY [--splits eth,hotel,...]
                                 [--episodes 2] [--planners stl,nostl] [--workers 2] [--time-limit 60]
 
 Every (scenario, seed) runs once per planner, so the planners face the same episodes.

@@ -1,6 +1,6 @@
 """Paper Fig. 4b without the full body: a LIP robot replaces one ETH/UCY pedestrian.
 
-``python -m services.mpc.eval_lip --data /work/shared/datasets/eth_ucy --episodes 50 --plot logs/mpc/fig4b.png``
+``python -m services.mpc.eval_lip --data $ETH_UCY --episodes 50 --plot logs/mpc/fig4b.png``
 
 In a test scene of each split, one pedestrian (from its 8th annotation on) is
 replaced by the LIP walker of ``services.mpc.lip_sim`` driven by planner +

@@ -1,6 +1,6 @@
 """Evaluate the committed TorchScript planners and the baselines on the test scenes.
 
-    python -m services.planner.evaluate --data /work/shared/datasets/eth_ucy \
+    python -m services.planner.evaluate --data $ETH_UCY \
         --models services/planner/models --out services/planner/results
 
 Per split (test part only, every fully observed pedestrian unless ``--min-window-peds 2``):

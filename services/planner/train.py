@@ -1,7 +1,7 @@
 """Train the CVAE planner on one leave-one-out split (CPU-friendly, seeded, resumable).
 
-    python -m services.planner.train --data /work/shared/datasets/eth_ucy --split zara1            # with STL
-    python -m services.planner.train --data /work/shared/datasets/eth_ucy --split zara1 --no-stl   # paper's L_0 only
+    python -m services.planner.train --data $ETH_UCY --split zara1            # with STL
+    python -m services.planner.train --data $ETH_UCY --split zara1 --no-stl   # paper's L_0 only
     python -m services.planner.train --data ... --split zara1 --decoder safe --no-stl    # safe by construction
 
 Loss (paper Sec. II-B/C): ``L = KL + endpoint + average trajectory + a1 L_dtheta + a2 L_vel``

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Reproduce every committed planner: 5 splits x {nostl, stl, safe}, one after another
 # (the dev machine has 2 shared cores: one torch thread, niced).
-# Usage: bash services/planner/train_all.sh [DATA_ROOT]   (default /work/shared/datasets/eth_ucy)
+# Usage: bash services/planner/train_all.sh [DATA_ROOT]   (default: $ETH_UCY, the ETH/UCY data root)
 set -euo pipefail
-DATA=${1:-/work/shared/datasets/eth_ucy}
+DATA=${1:-${ETH_UCY:?give the ETH/UCY data root as the argument or in ETH_UCY}}
 PY=${PY:-.venv/bin/python}
 mkdir -p logs/planner
 run() {  # split variant extra-args...

@@ -141,9 +141,6 @@ class PassivityConfig:
     friction_coefficient: float = 0.6  # |f_x|, |f_y| <= mu f_z on the stance sole (the QP's)
     #: cost of the pelvis's acceleration change against the CoM's when a contact limit is met
     pelvis_soft_weight: float = 100.0
-    #: double support: the split is not bounded; a CoP outside this box is counted (cop_violations)
-    cop_half_length_stand_m: float = 0.08
-    cop_half_width_stand_m: float = 0.03
     #: contact rows: J qdd_r + Jdot v = -k J v (drift-free constraint, like the QP's)
     contact_velocity_damping: float = 20.0
     #: swing end height (SwingConfig.end_height_m) under this law. The QP lags ~5 mm above its swing

@@ -88,23 +88,18 @@ class WalkingController:
         cfg = self.config
         passivity = cfg.controller == "passivity"
         self.dyn = RobotDynamics(coriolis=passivity)
-        g = cfg.alip.gravity_mps2
-        self.law: QpLaw | PassivityWBC = (
-            PassivityWBC(cfg.passivity, self.dyn, g) if passivity else QpLaw(cfg.qp, self.dyn, g)
-        )
+        self.law: QpLaw | PassivityWBC = PassivityWBC(cfg.passivity, self.dyn) if passivity else QpLaw(cfg.qp, self.dyn)
         #: the QP itself (controller = "qp" only): tests and benchmarks look inside it
         self.qp = self.law.qp if isinstance(self.law, QpLaw) else None
         #: passivity: the QP re-solves a tick whose closed-form torques saturate many joints
         n_fb = cfg.passivity.qp_fallback_saturated_joints if passivity else 0
-        self._fallback = QpLaw(cfg.qp, self.dyn, g) if n_fb > 0 else None
+        self._fallback = QpLaw(cfg.qp, self.dyn) if n_fb > 0 else None
         self._fallback_at = n_fb
         self.fallback_ticks = 0
         self._applied_law: QpLaw | PassivityWBC = self.law
         self.alip = AlipPlanner(cfg.alip, self.dyn.mass, cfg.gait.step_time_s, cfg.gait.step_width_m)
         nj = rm.NUM_JOINTS
         self.q_nominal = np.asarray(rm.STAND_JOINT_Q, dtype=float)
-        self.tau_max = np.asarray(rm.TORQUE_LIMITS_NM, dtype=float)
-        self._neg_tau_max = -self.tau_max
         self.q = np.zeros(self.dyn.model.nq)
         self.v = np.zeros(self.dyn.nv)
         self.torques = np.zeros(nj)

@@ -40,7 +40,6 @@ from services.wbc.swing import SwingTrajectory
 from services.wbc.targets import TaskTargets
 
 _N_ARM = 8
-_N_SOFT = 5  # CoM x, CoM y, pelvis roll, pitch, yaw
 
 
 class _Layout:
@@ -67,14 +66,6 @@ class _Layout:
         self.YD = np.zeros(nv)
         self.YDD = np.zeros(nv)
         self.DRIFT = np.zeros(nv)
-        self.rhs = np.zeros((nv, 2 + _N_SOFT), order="F")
-        if n_contacts == 1:  # unit columns: the response of vd_r to the soft outputs' accelerations
-            self.rhs[self.com, 2] = 1.0
-            self.rhs[self.com + 1, 3] = 1.0
-            self.rhs[self.pelvis, 4] = 1.0
-            self.rhs[self.pelvis + 1, 5] = 1.0
-            self.rhs[self.pelvis + 2, 6] = 1.0
-        self.n_rhs = 2 + _N_SOFT if n_contacts == 1 else 2
 
     def set_gains(self, rows: slice, g: OutputGains) -> None:
         self.lam[rows] = g.lam
@@ -84,17 +75,15 @@ class _Layout:
 class PassivityWBC:
     """The law above; ``solve()`` returns joint torques (Nm, preallocated), clipped to the limits."""
 
-    def __init__(self, config: PassivityConfig, dynamics: RobotDynamics, gravity_mps2: float) -> None:
+    def __init__(self, config: PassivityConfig, dynamics: RobotDynamics) -> None:
         if not dynamics.with_coriolis:
             raise ValueError("PassivityWBC needs RobotDynamics(coriolis=True)")
         self.config = config
         self.dyn = dynamics
-        self.g = gravity_mps2
         nv = dynamics.nv
         self.nv = nv
         self.n_joints = nv - 6
         self.tau_max = np.asarray(rm.TORQUE_LIMITS_NM, dtype=float)
-        self._neg_tau_max = -self.tau_max
         c = config
         walk, stand = _Layout(1, nv), _Layout(2, nv)
         walk.set_gains(slice(walk.pelvis, walk.pelvis + 3), c.pelvis_orientation)

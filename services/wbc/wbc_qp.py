@@ -258,10 +258,9 @@ def _rot_z(yaw: float, out: np.ndarray) -> np.ndarray:
 class QpLaw:
     """The QP as a whole-body law: ``TaskTargets`` -> PD task accelerations (QpConfig gains) -> QP torques."""
 
-    def __init__(self, config: QpConfig, dynamics: RobotDynamics, gravity_mps2: float) -> None:
+    def __init__(self, config: QpConfig, dynamics: RobotDynamics) -> None:
         self.config = config
         self.dyn = dynamics
-        self.g = gravity_mps2
         self.qp = WholeBodyQP(config, dynamics)
         nj = dynamics.nv - 6
         self.refs = TaskReferences(

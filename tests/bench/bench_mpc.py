@@ -38,12 +38,14 @@ from shared.eth_ucy_substitution import pick_substitutions  # noqa: E402
 from shared.limits import load_limits  # noqa: E402
 from shared.loop import try_realtime  # noqa: E402
 
-DEFAULT_DATA = Path("/work/shared/datasets/eth_ucy")
+#: the ETH/UCY data root: --data, else $ETH_UCY
+DEFAULT_DATA = os.environ.get("ETH_UCY")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA, required=DEFAULT_DATA is None,
+                    help="ETH/UCY data root (default: $ETH_UCY)")  # fmt: skip
     ap.add_argument("--calls", type=int, default=3000, help="minimum number of timed MPC calls")
     ap.add_argument("--planner", default="straight", help="straight (stand-in), stl or nostl")
     ap.add_argument("--seed", type=int, default=0)
