@@ -29,7 +29,14 @@ from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 import json5
-import zenoh
+
+# Zenoh's receive side defaults to 2 worker threads; our callbacks all need the GIL, so a second
+# thread only adds GIL hand-offs: with one, the WBC's system time fell from 0.31 to 0.14 vCPU at
+# 1 kHz (tests/bench/bench_full_loop.py). Read once, when the first session starts; an explicit
+# $ZENOH_RUNTIME wins.
+os.environ.setdefault("ZENOH_RUNTIME", "(rx: (worker_threads: 1))")
+
+import zenoh  # noqa: E402
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
 

@@ -45,12 +45,17 @@ def die_with_parent() -> None:
         pass
 
 
-def _child_setup(cpus: list[int]):
+def _child_setup(cpus: list[int], nice: int = 0):
     def setup() -> None:
         die_with_parent()
         if cpus:
             # a pinned control process keeps its caches warm between 1 kHz ticks
             os.sched_setaffinity(0, set(cpus))
+        if nice:
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, nice)
+            except OSError as exc:  # no CAP_SYS_NICE: run at the default weight, visibly
+                os.write(2, f"[launch] nice {nice} refused ({exc.strerror}); running at nice 0\n".encode())
 
     return setup
 
@@ -80,7 +85,7 @@ class ManagedProcess:
             stdin=subprocess.DEVNULL,
             env=env,
             start_new_session=True,
-            preexec_fn=_child_setup(self.spec.cpus),
+            preexec_fn=_child_setup(self.spec.cpus, self.spec.nice),
         )
 
     @property

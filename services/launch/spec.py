@@ -48,8 +48,14 @@ class ServiceSpec:
     start_timeout_s: float = 20.0
     stop_signal: str = "SIGINT"
     cpus: list[int] = dataclasses.field(default_factory=list)  # CPU affinity (empty: any CPU)
+    # CFS niceness (-20..19): a negative value weighs the process above normal-priority work (a
+    # competing hog, the offboard planner) without the real-time class; needs CAP_SYS_NICE, else
+    # the process runs at 0 and says so in its log.
+    nice: int = 0
 
     def validate(self) -> None:
+        if not -20 <= self.nice <= 19:
+            raise ValueError(f"service '{self.name}': key 'nice': expected -20..19, got {self.nice}")
         if self.restart not in RESTART_POLICIES:
             raise ValueError(f"service '{self.name}': key 'restart': expected one of {RESTART_POLICIES}")
         if self.stop_signal not in ("SIGINT", "SIGTERM"):

@@ -37,6 +37,11 @@ from shared.transport import Bus
 _STOP = None  # sentinel on the queue: the writer finishes the file and exits
 BATCH_MAX = 4096  # messages drained per wake-up before the flush timer is checked again
 DRAIN_PERIOD_S = 0.005  # the writer wakes this often to drain the queue (bounded by the flush timer)
+# The writer is pure Python and holds the GIL while it frames a batch; a receive thread that needs the
+# GIL for one sample waits up to the switch interval (5 ms by default) for it. At ~2.5 kHz of samples
+# that throttled reception during every batch, the sockets backed up and the sim's 1 kHz state link
+# dropped (20 % of states lost from the log under a CPU hog). 0.2 ms keeps the receive side ahead.
+RX_SWITCH_INTERVAL_S = 0.0002
 
 
 class RecorderService(Service):
@@ -64,6 +69,7 @@ class RecorderService(Service):
 
     # -- ports ----------------------------------------------------------------
     def configure(self) -> None:
+        sys.setswitchinterval(RX_SWITCH_INTERVAL_S)
         self.writer = LogWriter(self.cfg, self.bus.namespace, on_new_file=self._announce)
         self._writer_thread = threading.Thread(target=self._writer_loop, name="recorder-writer", daemon=True)
         self._writer_thread.start()

@@ -148,9 +148,11 @@ class PassivityConfig:
     #: within ~1 mm, and aiming 2 mm below landed at s = 0.96: early touchdowns widened the lateral
     #: orbit from +/-0.20 to +/-0.25 m at W = 0.4. Aiming at the ground lands at s = 1.00.
     swing_end_height_m: float = 0.0
-    #: a tick on which this many joints hit their torque limit is solved again by the QP (which
-    #: trades the tasks against the limits inside its solve; the closed form can only clip). 0 = off.
-    #: Live demos fell after a step on which up to 13 of 20 joints saturated.
+    #: a tick on which this many joints other than the ankles hit their torque limit is solved again
+    #: by the QP (which trades the tasks against the limits inside its solve; the closed form can only
+    #: clip). 0 = off. Live demos fell after a step on which up to 13 of 20 joints saturated. The
+    #: ankles are left out: their clipped torque is the sole's CoP limit at work; counting them re-solved
+    #: 28 % of live ticks (a QP each) in a 2-minute soak, mostly on ankle-only saturation.
     qp_fallback_saturated_joints: int = 3
     #: double support: the wrench split minimises sum f^2 + moment_weight * m^2 (standing.py's rule)
     moment_weight: float = 10.0

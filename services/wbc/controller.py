@@ -207,7 +207,7 @@ class WalkingController:
             feet, swing = _BOTH_FEET, LEFT
         law = self.law
         tau = law.solve(feet, swing, self.targets, q_joint, dq_joint)
-        if self._fallback is not None and law.saturated_joints >= self._fallback_at:
+        if self._fallback is not None and law.saturated_body_joints >= self._fallback_at:
             law = self._fallback
             tau = law.solve(feet, swing, self.targets, q_joint, dq_joint)
             self.fallback_ticks += 1

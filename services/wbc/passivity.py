@@ -84,6 +84,10 @@ class PassivityWBC:
         self.nv = nv
         self.n_joints = nv - 6
         self.tau_max = np.asarray(rm.TORQUE_LIMITS_NM, dtype=float)
+        # the ankles carry the sole-limited LIP actuation: clipping them is the CoP limit at work,
+        # not a task the law cannot meet, so they do not count towards the QP fallback
+        self._body_joints = np.array([i for i, n in enumerate(rm.JOINT_NAMES) if "ankle" not in n])
+        self._body_tau_max = self.tau_max[self._body_joints] * (1.0 - 1e-9)
         c = config
         walk, stand = _Layout(1, nv), _Layout(2, nv)
         walk.set_gains(slice(walk.pelvis, walk.pelvis + 3), c.pelvis_orientation)
@@ -224,3 +228,10 @@ class PassivityWBC:
     def saturated_joints(self) -> int:
         """Joints whose torque this tick was clipped to its limit."""
         return int(self._counts[4])
+
+    @property
+    def saturated_body_joints(self) -> int:
+        """Joints other than the ankles clipped to their limit this tick (the QP fallback's test)."""
+        if not self._counts[4]:
+            return 0
+        return int(np.count_nonzero(np.abs(self.torques[self._body_joints]) >= self._body_tau_max))
