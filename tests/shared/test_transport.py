@@ -213,6 +213,11 @@ def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint,
         msg = msgs.CrowdState(id=range(k), x_m=[1.0] * k, y_m=[2.0] * k, vx_mps=[0.1] * k, vy_mps=[0.2] * k)
         msg.radius_m.extend([0.3] * k)
         assert wait_for(lambda: (pub.publish(msg), received())[1] > 0, 5)  # matched
+        # puts before the route existed went nowhere: settle, and count them out of the balance
+        sent0 = pub.sent
+        wait_for(lambda: received() == sent0, 2)
+        before_match = sent0 - received()
+        assert 0 <= before_match < sent0
         os.kill(proc.pid, signal.SIGSTOP)
         n = 6000
         for _ in range(n):
@@ -221,7 +226,7 @@ def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint,
         assert pub.sent + len(bus.sender._items) + pub.deferred_dropped <= n + 100
         os.kill(proc.pid, signal.SIGCONT)
         assert bus.sender.flush(10.0)
-        assert wait_for(lambda: received() == pub.sent, 10), (received(), pub.sent)
+        assert wait_for(lambda: received() == pub.sent - before_match, 10), (received(), pub.sent, before_match)
     finally:
         os.kill(proc.pid, signal.SIGCONT)
         proc.kill()
