@@ -10,11 +10,14 @@ service stalled when none arrived for its timeout and healthy again when they re
 
 Two classes of service: the real-time loops (sim, wbc, started with ``--realtime``) beat every
 20 ms and are stalled after 75 ms, so a stop is reported 75-100 ms after it happened; everything
-else beats every 100 ms and is stalled after 3.5 periods (350 ms). The timeout follows the
+else beats every 250 ms and is stalled after 3.5 periods (875 ms). The timeout follows the
 period each heartbeat carries (``Heartbeat.period_s``). Why two: this host time-slices its two
-vCPUs in 30-50 ms slices when both are busy, so a 75 ms verdict on a planner at normal priority
+vCPUs in 30-50 ms slices when both are busy, so a short verdict on a planner at normal priority
 behind the SCHED_FIFO loops reported stalls that were only waits (false alarms); and 50 Hz
 heartbeats from eight services were 400 messages a second for the launcher and the recorder.
+At 100 ms / 350 ms, 10 demos still printed 32 false STALLED lines, every one a 351-356 ms wait
+of a normal-priority service (planner, MPC, viz, goal). Those services work on 0.4 s steps and
+2.5 Hz plans, so a wait shorter than about two of their cycles is not a stall of what they do.
 
 A monitor is passive (``stale(name)`` computes from the last arrival, for a control
 loop that asks) unless ``on_change`` is given: then a checker thread calls it on
@@ -31,7 +34,7 @@ from shared import msgs, topics
 from shared.transport import Bus
 
 HEARTBEAT_PERIOD_S = 0.02  # real-time services
-HEARTBEAT_PERIOD_OTHER_S = 0.1  # the others
+HEARTBEAT_PERIOD_OTHER_S = 0.25  # the others
 STALL_TIMEOUT_S = 0.075  # the shortest verdict, for a 20 ms heartbeat
 STALL_PERIODS = 3.5  # otherwise: stalled after this many periods of silence
 MAX_HEARTBEAT_PERIOD_S = 1.0  # a heartbeat claiming a longer period is dropped (counted)

@@ -47,6 +47,13 @@ class AlipConfig:
     max_step_y_m: float = 0.80
     freeze_before_touchdown_s: float = 0.05  # placement frozen in the last 0.05 s (sec. 6)
     max_heading_change_rad: float = 0.2618  # 15 deg per step (sec. 5 pitfall 4)
+    #: turn envelope: the full heading change per step up to this commanded speed, then linearly
+    #: less, down to ``turn_ratio_at_max_speed`` of it at ``turn_max_speed_mps``. Every live fall of
+    #: the passivity law (5 of 29 demos) came after the MPC asked for alternating 12-15 deg steps at
+    #: 0.75-0.8 m/s; people slow down to turn, and so does this controller's command intake.
+    turn_full_below_mps: float = 0.5
+    turn_max_speed_mps: float = 1.0
+    turn_ratio_at_max_speed: float = 0.33
 
 
 @dataclass(frozen=True)
@@ -180,3 +187,8 @@ class WalkingConfig:
     def validate(self) -> None:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"walking.controller: expected one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
+        a = self.alip
+        if not (0.0 <= a.turn_full_below_mps < a.turn_max_speed_mps and 0.0 < a.turn_ratio_at_max_speed <= 1.0):
+            raise ValueError(
+                "walking.alip: need 0 <= turn_full_below_mps < turn_max_speed_mps and 0 < turn_ratio_at_max_speed <= 1"
+            )

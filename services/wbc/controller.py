@@ -75,6 +75,7 @@ class GaitStatus:
     saturated_joints: int = 0
     step_retimes: int = 0  # ticks on which the step time was adapted (lateral clamps, pushes)
     law_fallbacks: int = 0  # ticks the QP re-solved because the passivity law saturated (config)
+    turn_clamps: int = 0  # step commands cut by the turn envelope (AlipConfig.turn_*)
 
 
 class WalkingController:
@@ -96,6 +97,7 @@ class WalkingController:
         self._fallback = QpLaw(cfg.qp, self.dyn) if n_fb > 0 else None
         self._fallback_at = n_fb
         self.fallback_ticks = 0
+        self.turn_clamps = 0  # step commands whose heading change the turn envelope cut
         self._applied_law: QpLaw | PassivityWBC = self.law
         self.alip = AlipPlanner(cfg.alip, self.dyn.mass, cfg.gait.step_time_s, cfg.gait.step_width_m)
         nj = rm.NUM_JOINTS
@@ -139,6 +141,13 @@ class WalkingController:
         self.step_retimes = 0
 
     # ------------------------------------------------------------------ commands
+    def turn_limit(self, v_sagittal_mps: float) -> float:
+        """The heading change allowed for one step at this commanded speed (the turn envelope)."""
+        a = self.config.alip
+        full, vmax = a.turn_full_below_mps, a.turn_max_speed_mps
+        x = min(max((abs(v_sagittal_mps) - full) / max(vmax - full, 1e-9), 0.0), 1.0)
+        return a.max_heading_change_rad * (1.0 - x * (1.0 - a.turn_ratio_at_max_speed))
+
     def set_step_command(self, v_sagittal_mps: float, heading_change_rad: float) -> None:
         """One command per step (0.4 s): sagittal speed and heading change for the next step.
 
@@ -279,7 +288,9 @@ class WalkingController:
         if consume_command and self._pending is not None and self._stand_at is None:
             v_cmd, dtheta = self._pending
             self._pending = None
-            lim = cfg.alip.max_heading_change_rad
+            lim = self.turn_limit(v_cmd)
+            if abs(dtheta) > lim:
+                self.turn_clamps += 1
             self.heading_des += max(-lim, min(lim, dtheta))
         else:
             v_cmd = 0.0  # no command for this step: walk in place
@@ -405,6 +416,7 @@ class WalkingController:
         st.saturated_joints = self._applied_law.saturated_joints
         st.law_fallbacks = self.fallback_ticks
         st.step_retimes = self.step_retimes
+        st.turn_clamps = self.turn_clamps
 
 
 __all__ = ["WalkingController", "GaitStatus", "StepRecord", "LEFT", "RIGHT"]

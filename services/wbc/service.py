@@ -283,6 +283,7 @@ class WbcService(Service):
         out = {
             "law_failures": st.qp_failures,
             "law_fallbacks": st.law_fallbacks,
+            "turn_clamps": st.turn_clamps,
             "steps": st.step_count,
             "saturated_joints": st.saturated_joints,
         }

@@ -157,11 +157,27 @@ restart = "never"
         ('[launch]\nname = "x"\n[[service]]\nname = "a"\nmodule = "m"\nrestart = "sometimes"\n', "key 'restart'"),
         ('[launch]\nname = "x"\n[[service]]\nname = "a"\n', "key 'service[0].module': missing"),
         ('[launch]\nname = "x"\n[[service]]\nname = "a"\nmodule = "m"\nmax_restarts = "3"\n', "expected int"),
+        ('[launch]\nname = "x"\n[[service]]\nname = "a"\nmodule = "m"\nnice = -40\n', "key 'nice'"),
     ],
 )
 def test_bad_launch_files(tmp_path, body, message):
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
         load_launch(write_launch(tmp_path, body))
+
+
+def test_service_runs_at_its_nice_value(tmp_path, worker_module, router_endpoint, namespace):
+    """``nice`` reaches the child process (a positive value needs no privilege)."""
+    path = write_launch(
+        tmp_path,
+        f'[launch]\nname = "n"\n[[service]]\nname = "w"\nmodule = "{worker_module}"\nargs = ["w"]\nnice = 7\n',
+    )
+    launcher = Launcher(load_launch(path), tmp_path / "logs", namespace=namespace, quiet=True)
+    launcher.start()
+    try:
+        (w,) = launcher.procs
+        assert os.getpriority(os.PRIO_PROCESS, w.pid) == 7
+    finally:
+        launcher.stop()
 
 
 def test_cli_runs_for_a_duration(tmp_path, worker_module, router_endpoint, namespace):

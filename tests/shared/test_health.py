@@ -85,7 +85,7 @@ def test_hung_loop_withholds_heartbeats_and_resumes(router_endpoint, namespace):
     watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
     monitor = HealthMonitor(watcher, on_change=seen)
     svc = Ticker(Bus("ticker", namespace=namespace, router=router_endpoint))
-    svc.hang_at, svc.hang_s = 25, 0.5  # the process stays up; only its loop is stuck
+    svc.hang_at, svc.hang_s = 25, 1.5  # the process stays up; only its loop is stuck (> 875 ms)
     try:
         with running(svc):
             assert seen.wait_for(True) is not None
@@ -113,10 +113,10 @@ def test_heartbeat_carries_progress_and_foreign_names_are_dropped(router_endpoin
     svc = Ticker(Bus("ticker", namespace=namespace, router=router_endpoint))
     try:
         with running(svc):
-            time.sleep(0.5)
+            time.sleep(1.1)
             fake.publish(msgs.Heartbeat(service="someone-else"))
             time.sleep(0.2)
-        assert len(beats) >= 5  # a service without --realtime beats at 10 Hz
+        assert len(beats) >= 4  # a service without --realtime beats at 4 Hz
         assert {b.period_s for b in beats if b.service == "ticker"} == {HEARTBEAT_PERIOD_OTHER_S}
         cycles = [b.loop_cycles for b in beats if b.service == "ticker"]
         assert cycles == sorted(cycles) and cycles[-1] > cycles[0]
@@ -155,7 +155,7 @@ def test_a_paused_monitor_defers_its_verdict_instead_of_reporting_everyone(route
 
 
 def test_timeout_follows_the_heartbeat_period_and_a_forged_period_is_dropped(router_endpoint, namespace):
-    """A 20 ms heartbeat (a real-time loop) is judged after 75 ms, a 100 ms one after 350 ms; a
+    """A 20 ms heartbeat (a real-time loop) is judged after 75 ms, a 250 ms one after 875 ms; a
     heartbeat claiming a period no service uses (to stretch its verdict) is rejected and counted."""
     watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
     monitor = HealthMonitor(watcher)
