@@ -1,6 +1,6 @@
 """MPC service core: the step planner's logic without any transport.
 
-Ports (what the Zenoh wrapper will wire up; ARCHITECTURE.md "Processes"):
+Ports (services/mpc/service.py wires them to Zenoh):
 
 * in:  robot step state (CoM, heading, sagittal velocity, step phase/index,
   CoM offset from the stance foot), the planner's path, the crowd, the goal;
@@ -112,10 +112,6 @@ def _closest_on_polyline(pts: np.ndarray, q: np.ndarray) -> tuple[int, float, fl
     dist = np.linalg.norm(rel - u[:, None] * seg, axis=1)
     i = int(np.argmin(dist))
     return i, float(u[i]), float(dist[i])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class MpcCore:

@@ -84,7 +84,7 @@ def straight_line_planner(limits: LocomotionLimits, mean_speed_mps: float, horiz
 
 
 def learned_planner(model_path: Path, seed: int = 0) -> Planner | None:
-    """The colleague's TorchScript planner through ``shared.social_planner`` (None if the file is missing)."""
+    """The trained TorchScript planner through ``shared.social_planner`` (None if the file is missing)."""
     if not model_path.exists():
         return None
     import torch  # noqa: PLC0415 - only the learned planners need torch

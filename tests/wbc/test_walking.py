@@ -162,7 +162,8 @@ def test_parks_a_minute_then_turns_back(cfg: WalkingConfig):
     sim = LockstepSim()
     d15 = math.radians(15.0)
     arrive = [(0.4, d15)] * 4 + [(0.4, 0.0)] * 6  # a 60 deg turn on the way in
-    leave = [(0.6, d15)] * 12 + [(0.6, 0.0)] * 4  # 180 deg back, accelerating
+    per_step = min(d15, ctrl.turn_limit(0.6))  # the turn envelope allows a little less at 0.6 m/s
+    leave = [(0.6, d15)] * round(math.pi / per_step) + [(0.6, 0.0)] * 4  # 180 deg back, accelerating
     sent = -1
     stance_at: dict[str, float] = {}
 
