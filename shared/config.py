@@ -150,9 +150,20 @@ def load_dataclass(path: str | Path, cls: type[T], overrides: dict[str, Any] | N
         raise ConfigError(f"{path}: invalid TOML: not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise ConfigError(f"{path}: unreadable: {exc.strerror}") from None
+    source = str(path)
     if overrides:
         table = _merge(table, overrides)
-    return _build(table, cls, str(path))
+        # an error may come from the command line, not the file: say which keys were overridden
+        source = f"{path} with --set {', '.join(_flat_keys(overrides))}"
+    return _build(table, cls, source)
+
+
+def _flat_keys(table: dict[str, Any], prefix: str = "") -> list[str]:
+    out: list[str] = []
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        out.extend(_flat_keys(v, key + ".") if isinstance(v, dict) else [key])
+    return out
 
 
 def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:

@@ -57,8 +57,12 @@ class BarrierConfig:
     def validate(self) -> None:
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError("barrier.gamma must be in (0, 1]")
-        if self.max_pedestrians < 0 or self.range_m <= 0.0 or self.margin_m < 0.0:
-            raise ValueError("barrier.max_pedestrians/range_m/margin_m out of range")
+        if self.max_pedestrians < 0:
+            raise ValueError(f"barrier.max_pedestrians: expected >= 0, got {self.max_pedestrians}")
+        if not self.range_m > 0.0:
+            raise ValueError(f"barrier.range_m: expected > 0, got {self.range_m}")
+        if not self.margin_m >= 0.0:
+            raise ValueError(f"barrier.margin_m: expected >= 0, got {self.margin_m}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,8 +109,9 @@ class ServiceConfig:
     yield_approach_speed_mps: float = 0.3  # ... walks towards it faster than this
 
     def validate(self) -> None:
-        if self.replan_rate_hz <= 0.0 or self.goal_tolerance_m <= 0.0 or self.path_timeout_s <= 0.0:
-            raise ValueError("service rates/tolerances must be > 0")
+        for key in ("replan_rate_hz", "goal_tolerance_m", "path_timeout_s"):
+            if not getattr(self, key) > 0.0:
+                raise ValueError(f"service.{key}: expected > 0, got {getattr(self, key)}")
         if not 0.0 <= self.min_reference_speed_mps <= self.max_reference_speed_mps:
             raise ValueError("service: need 0 <= min_reference_speed_mps <= max_reference_speed_mps")
 

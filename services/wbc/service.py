@@ -67,6 +67,18 @@ class WbcServiceSettings:
     #: command timeout: single support is what a 20-50 ms torque outage knocks over)
     rt_stand_after_s: float = 0.7
 
+    def validate(self) -> None:
+        positive = ("gait_status_rate_hz", "step_command_timeout_s", "budget_us")
+        non_negative = ("stop_forward_min_mps", "max_state_age_s", "rt_stand_after_s")
+        for key in positive:
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0.0):  # a rate of 0 divided by zero at start-up
+                raise ValueError(f"service.{key}: expected a finite number > 0, got {v}")
+        for key in non_negative:
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"service.{key}: expected a finite number >= 0, got {v}")
+
 
 @dataclasses.dataclass(frozen=True)
 class WbcConfig:
