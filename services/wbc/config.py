@@ -173,8 +173,9 @@ class WalkingConfig:
     #: the whole-body law: "passivity" (closed form, passivity.py) or "qp" (TSID-style QP, wbc_qp.py).
     #: Both pass the walking suite; the passivity law costs 0.42x the QP's CPU per tick, and with the
     #: QP the whole stack overloads this machine kind: the recorder fell behind and the soak and
-    #: recorder-kill tests failed. In live demos the QP did not fall (0 of 14) where the passivity law
-    #: fell in 3 of 19 (robot_model/STATUS.md): ``--controller qp`` for the demo when CPU allows.
+    #: recorder-kill tests failed. In live demos the QP did not fall (0 of 14); the passivity law fell
+    #: in 3 of 19 in session 4 and, with the turn envelope and the body-joint fallback rule, in 1 of 26
+    #: in session 5 (robot_model/STATUS.md).
     controller: str = "passivity"
     control_dt_s: float = 0.001
     gait: GaitConfig = field(default_factory=GaitConfig)

@@ -86,8 +86,7 @@ class PassivityWBC:
         self.tau_max = np.asarray(rm.TORQUE_LIMITS_NM, dtype=float)
         # the ankles carry the sole-limited LIP actuation: clipping them is the CoP limit at work,
         # not a task the law cannot meet, so they do not count towards the QP fallback
-        self._body_joints = np.array([i for i, n in enumerate(rm.JOINT_NAMES) if "ankle" not in n])
-        self._body_tau_max = self.tau_max[self._body_joints] * (1.0 - 1e-9)
+        self._body_joint = np.array(["ankle" not in n for n in rm.JOINT_NAMES])
         c = config
         walk, stand = _Layout(1, nv), _Layout(2, nv)
         walk.set_gains(slice(walk.pelvis, walk.pelvis + 3), c.pelvis_orientation)
@@ -115,7 +114,7 @@ class PassivityWBC:
         self.wrenches = np.zeros((2, 6))  # per foot [left, right], sole frame; zero when not in contact
         self._wrench_out = np.zeros((2, 6))  # per stance block, in stance_feet order
         self.failures = 0  # singular output matrix (the tick keeps the previous torques)
-        self._counts = np.zeros(5, dtype=np.int64)  # contact_clamps, per bound kind, joints saturated now
+        self._counts = np.zeros(6, dtype=np.int64)  # contact_clamps, per bound kind; joints, body joints saturated now
         # bounds on the stance wrench [f; m] (sole frame): component, ratio to f_z, counter kind
         # m_x (CoP y), m_y (CoP x): CoP box; m_z: yaw moment; f_x, f_y: friction box
         self._bound_comps = np.array([3, 4, 5, 0, 1], dtype=np.int64)
@@ -202,7 +201,7 @@ class PassivityWBC:
             kernel.solve(
                 A, dyn.M, dyn.C, dyn.h, dyn.v, E, YD, YDD, DRIFT, lay.lam, lay.W, lay.nc,
                 cfg.contact_velocity_damping, self._soft_rows, self._soft_w_inv, self._bound_comps,
-                self._bound_ratios, self._bound_kinds, self._w_inv12, self.tau_max, self._tau_out,
+                self._bound_ratios, self._bound_kinds, self._w_inv12, self.tau_max, self._body_joint, self._tau_out,
                 self._wrench_out, self.Q, self.v_r, self.vd_r, self._counts,
             )  # fmt: skip
         except np.linalg.LinAlgError:
@@ -232,6 +231,4 @@ class PassivityWBC:
     @property
     def saturated_body_joints(self) -> int:
         """Joints other than the ankles clipped to their limit this tick (the QP fallback's test)."""
-        if not self._counts[4]:
-            return 0
-        return int(np.count_nonzero(np.abs(self.torques[self._body_joints]) >= self._body_tau_max))
+        return int(self._counts[5])

@@ -135,12 +135,13 @@ def solve(
     bound_kinds: np.ndarray,  # (5,) counter index per bound
     wrench_w_inv: np.ndarray,  # (12,) double support split weights
     tau_max: np.ndarray,
+    body_joint: np.ndarray,  # (20,) bool: counted in counts[5] when saturated (all but the ankles)
     out_tau: np.ndarray,  # (20,)
     out_wrench: np.ndarray,  # (2, 6) per stance row block (not per foot)
     out_Q: np.ndarray,  # (26,)
     out_vr: np.ndarray,
     out_vdr: np.ndarray,
-    counts: np.ndarray,  # (5,): contact_clamps, CoP, yaw, friction (totals); joints saturated this tick
+    counts: np.ndarray,  # (6,): contact_clamps, CoP, yaw, friction (totals); joints, body joints saturated this tick
 ) -> None:
     """Fills out_*; raises np.linalg.LinAlgError on a singular output or contact matrix."""
     nv = A.shape[0]
@@ -211,16 +212,23 @@ def solve(
         out_wrench[0, :] = lam_c[0:6]
         out_wrench[1, :] = lam_c[6:12]
     saturated = 0
+    saturated_body = 0
     for i in range(tau.shape[0]):
         x = tau[i]
+        clipped = False
         if x >= tau_max[i]:
             x = tau_max[i]
-            saturated += 1
+            clipped = True
         elif x <= -tau_max[i]:
             x = -tau_max[i]
+            clipped = True
+        if clipped:
             saturated += 1
+            if body_joint[i]:
+                saturated_body += 1
         out_tau[i] = x
     counts[4] = saturated
+    counts[5] = saturated_body
     out_Q[:] = Q
     out_vr[:] = v_r
     out_vdr[:] = vd_r
