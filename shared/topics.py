@@ -62,9 +62,30 @@ def heartbeat(service: str) -> Topic:
     return Topic(f"health/{service}", msgs.Heartbeat, QoS.HEALTH)
 
 
+def link_offer(service: str) -> Topic:
+    """Where ``service``'s end of the low-level link receives (shared/lowlevel.py)."""
+    return Topic(f"link/{service}", msgs.LinkOffer, QoS.PLAN)
+
+
+BATCH_PREFIX = "batch/"
+
+
+def batch_of(topic: Topic) -> Topic:
+    """The recorder's copy of a topic carried by the low-level link: its messages in batches.
+    BLOCK: the recorder must get every batch (they are put from a sender thread, never the loop)."""
+    return Topic(f"{BATCH_PREFIX}{topic.key}", msgs.Batch, QoS.TELEMETRY)
+
+
+def batched_topic(relative_key: str) -> Topic | None:
+    """The fixed topic whose batches travel on ``relative_key`` (``batch/state/robot``), else None."""
+    if not relative_key.startswith(BATCH_PREFIX):
+        return None
+    return _BY_KEY.get(relative_key[len(BATCH_PREFIX) :])
+
+
 # the module's fixed topics by key (the constants above; per-service families are functions)
 _BY_KEY = {t.key: t for t in list(globals().values()) if isinstance(t, Topic)}
-_PER_SERVICE = {"diag": diagnostics, "events": events, "health": heartbeat}
+_PER_SERVICE = {"diag": diagnostics, "events": events, "health": heartbeat, "link": link_offer}
 
 
 def registered(relative_key: str) -> Topic | None:
@@ -77,6 +98,9 @@ def topic_of(relative_key: str) -> Topic | None:
     t = _BY_KEY.get(relative_key)
     if t is not None:
         return t
+    inner = batched_topic(relative_key)
+    if inner is not None:
+        return batch_of(inner)
     head, _, svc = relative_key.partition("/")
     make = _PER_SERVICE.get(head)
     return make(svc) if make is not None and svc and "/" not in svc else None

@@ -302,6 +302,25 @@ class DeferredSender:
             self._thread.join(timeout_s)
 
 
+def stamp_header(
+    h: Any, seq: int, stamp_ns: int, source: str, cause: Any = None, plan: Any = None, sim_time_s: float | None = None
+) -> None:
+    """Fill a message's common header for publishing (Publisher, the low-level link)."""
+    h.seq = seq
+    h.stamp_ns = stamp_ns
+    if h.source != source:
+        # only when it differs: upb keeps every string assigned to a message in the
+        # message's arena until the message dies, so a reused message grew ~7 B/publish
+        h.source = source
+    if sim_time_s is not None:
+        h.sim_time_s = sim_time_s
+    if cause is not None:
+        h.cause_stamp_ns = cause.stamp_ns
+        h.cause_seq = cause.seq
+    if plan is not None:
+        h.plan_stamp_ns = plan.stamp_ns
+
+
 class Publisher(Generic[M]):
     """Typed publisher; ``publish`` fills the header and returns its stamp_ns.
 
@@ -345,20 +364,7 @@ class Publisher(Generic[M]):
         stamp = time.monotonic_ns()
         if self._has_header:
             self._seq += 1
-            h = msg.header
-            h.seq = self._seq
-            h.stamp_ns = stamp
-            if h.source != self._source:
-                # only when it differs: upb keeps every string assigned to a message in the
-                # message's arena until the message dies, so a reused message grew ~7 B/publish
-                h.source = self._source
-            if sim_time_s is not None:
-                h.sim_time_s = sim_time_s
-            if cause is not None:
-                h.cause_stamp_ns = cause.stamp_ns
-                h.cause_seq = cause.seq
-            if plan is not None:
-                h.plan_stamp_ns = plan.stamp_ns
+            stamp_header(msg.header, self._seq, stamp, self._source, cause, plan, sim_time_s)
         payload = msg.SerializeToString()
         if self._sender is None:
             self._pub.put(payload)
@@ -376,14 +382,80 @@ class Publisher(Generic[M]):
         self._pub.undeclare()
 
 
-class Subscriber(Generic[M]):
-    """Decodes, validates and forwards messages to ``callback(msg)``.
+class Intake(Generic[M]):
+    """Decodes and validates one topic's payloads and forwards good messages to ``callback(msg)``.
 
-    Drops (counted in ``counters`` as ``<key>:<reason>``): ``wrong_schema``,
-    ``decode_error``, ``non_finite``, ``duplicate``, ``out_of_order``,
-    ``rejected`` (the callback returned False), ``handler_error``.
-    ``gap`` counts messages missing between consecutive sequence numbers.
+    The receive rules of every transport (Zenoh subscriber, low-level link), written once. Drops
+    (counted in ``counters`` as ``<key>:<reason>``): ``decode_error``, ``non_finite``,
+    ``duplicate``, ``out_of_order``, ``rejected`` (the callback returned False),
+    ``handler_error``. ``gap`` counts messages missing between consecutive sequence numbers.
     """
+
+    def __init__(
+        self,
+        key: str,
+        topic: Topic,
+        callback: Callable[[M], Any],
+        counters: DropCounters,
+        check_sequence: bool = True,
+    ) -> None:
+        self.key = key
+        self.topic = topic
+        self._cls = topic.msg_type
+        self._callback = callback
+        self._counters = counters
+        self._finite = finite_checker(topic.msg_type)
+        self._check_sequence = check_sequence and msgs.has_header(topic.msg_type)
+        self._last_seq: dict[str, int] = {}
+        self.received = 0
+        self.accepted = 0
+        self.last_error = ""
+
+    def reset_sequence(self) -> None:
+        """Forget the senders' last sequence numbers (their process was replaced)."""
+        self._last_seq = {}
+
+    def drop(self, reason: str, detail: str = "") -> None:
+        self._counters.inc(f"{self.key}:{reason}")
+        self.last_error = f"{reason}: {detail}" if detail else reason
+
+    def accept(self, payload: bytes) -> None:
+        """Decode, validate and hand on one payload (``received`` counted by the caller)."""
+        try:
+            msg = self._cls.FromString(payload)
+        except (DecodeError, ValueError, RuntimeError) as exc:
+            self.drop("decode_error", str(exc))
+            return
+        if not self._finite(msg):
+            self.drop("non_finite")
+            return
+        if self._check_sequence:
+            h = msg.header
+            last = self._last_seq.get(h.source, 0)
+            seq = h.seq
+            if seq == last:
+                self.drop("duplicate", f"seq {seq}")
+                return
+            if seq < last and seq != 1:  # seq 1 = the publisher restarted
+                self.drop("out_of_order", f"seq {seq} after {last}")
+                return
+            if last and seq > last + 1:
+                self._counters.inc(f"{self.key}:gap", seq - last - 1)
+            self._last_seq[h.source] = seq
+        try:
+            ok = self._callback(msg)
+        except Exception as exc:  # never let a handler bug kill the receive thread
+            self.drop("handler_error", f"{type(exc).__name__}: {exc}")
+            return
+        if ok is False:
+            self.drop("rejected")
+            return
+        self.accepted += 1
+
+
+class Subscriber(Intake[M]):
+    """An Intake fed by a Zenoh subscription; a payload whose encoding names another schema is
+    dropped as ``wrong_schema`` before it is decoded."""
 
     def __init__(
         self,
@@ -394,61 +466,16 @@ class Subscriber(Generic[M]):
         counters: DropCounters,
         check_sequence: bool = True,
     ) -> None:
-        self.key = key
-        self.topic = topic
-        self._cls = topic.msg_type
-        self._schema = topic.schema
+        super().__init__(key, topic, callback, counters, check_sequence)
         self._expected_encoding = encoding_for(topic.schema)
-        self._callback = callback
-        self._counters = counters
-        self._finite = finite_checker(topic.msg_type)
-        self._has_header = msgs.has_header(topic.msg_type)
-        self._check_sequence = check_sequence and self._has_header
-        self._last_seq: dict[str, int] = {}
-        self.received = 0
-        self.accepted = 0
-        self.last_error = ""
         self._sub = session.declare_subscriber(key, inline(self._on_sample))
-
-    def _drop(self, reason: str, detail: str = "") -> None:
-        self._counters.inc(f"{self.key}:{reason}")
-        self.last_error = f"{reason}: {detail}" if detail else reason
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         self.received += 1
         if sample.encoding != self._expected_encoding:
-            self._drop("wrong_schema", str(sample.encoding))
+            self.drop("wrong_schema", str(sample.encoding))
             return
-        try:
-            msg = self._cls.FromString(sample.payload.to_bytes())
-        except (DecodeError, ValueError, RuntimeError) as exc:
-            self._drop("decode_error", str(exc))
-            return
-        if not self._finite(msg):
-            self._drop("non_finite")
-            return
-        if self._check_sequence:
-            h = msg.header
-            last = self._last_seq.get(h.source, 0)
-            seq = h.seq
-            if seq == last:
-                self._drop("duplicate", f"seq {seq}")
-                return
-            if seq < last and seq != 1:  # seq 1 = the publisher restarted
-                self._drop("out_of_order", f"seq {seq} after {last}")
-                return
-            if last and seq > last + 1:
-                self._counters.inc(f"{self.key}:gap", seq - last - 1)
-            self._last_seq[h.source] = seq
-        try:
-            ok = self._callback(msg)
-        except Exception as exc:  # never let a handler bug kill Zenoh's thread
-            self._drop("handler_error", f"{type(exc).__name__}: {exc}")
-            return
-        if ok is False:
-            self._drop("rejected")
-            return
-        self.accepted += 1
+        self.accept(sample.payload.to_bytes())
 
     def close(self) -> None:
         self._sub.undeclare()
@@ -540,6 +567,12 @@ class Bus:
         self.subscribe(topic, slot, key=key)
         return slot
 
+    def register_input(self, source: Any) -> None:
+        """Another input of this service (the low-level link): ``close_subscribers`` calls its
+        ``close_inputs()``, ``close`` its ``close()``."""
+        with self._lock:
+            self._closables.append(source)
+
     def raw_subscribe(self, key_expr: str, callback: Callable[[zenoh.Sample], Any]) -> zenoh.Subscriber:
         sub = self.session.declare_subscriber(key_expr, inline(callback))
         self._closables.append(sub)
@@ -605,6 +638,9 @@ class Bus:
                         c.close() if isinstance(c, Subscriber) else c.undeclare()
                     except Exception:  # noqa: BLE001 - best effort on shutdown
                         pass
+                elif hasattr(c, "close_inputs"):
+                    c.close_inputs()
+                    keep.append(c)
                 else:
                     keep.append(c)
             self._closables = keep

@@ -68,6 +68,8 @@ class EpisodeSpec:
     start_sim_last: bool = True
     #: the WBC's whole-body law ("passivity" | "qp"); empty: the service's default
     controller: str = ""
+    #: sim <-> WBC over the low-level link (UDP, shared/lowlevel.py) as in stack.toml; False = Zenoh
+    link: bool = True
 
     def substituting(self, sub: Substitution) -> EpisodeSpec:
         """This spec with Digit in ``sub``'s pedestrian's place (paper Sec. IV-C): their start
@@ -172,6 +174,8 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
                 # wait longer than the default 0.5 s (wall) for the controller before free-running:
                 # parallel episodes on a loaded machine must not turn into damping and falls
                 args += ["--set", "lockstep.max_wait_s=5.0"]
+            if spec.link:
+                args += ["--set", "link.enabled=true"]
             if spec.mode == "realtime":
                 args.append("--realtime")
         elif s.name == "mpc" and spec.dataset:
@@ -179,6 +183,8 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
             args = ["--set", "service.yield_when_infeasible=false"]
         elif s.name == "wbc":
             args = ["--realtime"] if spec.mode == "realtime" else []
+            if spec.link:
+                args += ["--set", "link.enabled=true"]
             if spec.controller:
                 args += ["--set", f'walking.controller="{spec.controller}"']
         elif s.name == "planner":

@@ -21,8 +21,10 @@ from typing import IO
 from mcap.writer import CompressionType, Writer
 
 from services.recorder.config import RecorderConfig
+from shared import topics
 from shared.mcap_io import CLOCK_METADATA, ZENOH_ENCODING_KEY, channel_spec, header_of, schema_data
-from shared.msgs import has_header
+from shared.msgs import Batch, has_header
+from shared.transport import encoding_for
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 PROFILE = "digitnav"  # MCAP profile string; the per-channel zenoh_encoding metadata is ours
@@ -33,12 +35,24 @@ class _Channel:
     id: int
     has_header: bool  # known schema with a digitnav.Header: publish_time from its stamp
     kind: str  # channel_spec kind: protobuf / unknown_schema / non_protobuf
+    inner_key: str = ""  # a batch/<key> channel: its items are written on <ns>/<key> ...
+    inner_encoding: str = ""  # ... with this encoding
 
 
 class WriterCounters:
     """Counts owned by the writer thread (single writer: no locks)."""
 
-    __slots__ = ("written", "bytes_in", "unknown_schema", "non_protobuf", "bad_header", "write_errors", "files")
+    __slots__ = (
+        "written",
+        "bytes_in",
+        "unknown_schema",
+        "non_protobuf",
+        "bad_header",
+        "write_errors",
+        "files",
+        "batches",
+        "bad_batch",
+    )
 
     def __init__(self) -> None:
         self.written = 0
@@ -48,6 +62,8 @@ class WriterCounters:
         self.bad_header = 0
         self.write_errors = 0
         self.files = 0
+        self.batches = 0  # batch/<key> messages unpacked into their items
+        self.bad_batch = 0  # batch/<key> messages recorded as they came (undecodable, mismatched)
 
     def as_dict(self) -> dict[str, int]:
         return {k: getattr(self, k) for k in self.__slots__}
@@ -174,14 +190,43 @@ class LogWriter:
             metadata={ZENOH_ENCODING_KEY: encoding},
         )
         ch = _Channel(cid, spec.schema_cls is not None and has_header(spec.schema_cls), spec.kind)
+        prefix = f"{self.namespace}/"
+        inner = topics.batched_topic(key[len(prefix) :]) if key.startswith(prefix) else None
+        if inner is not None and spec.schema_cls is Batch:
+            ch.inner_key = f"{prefix}{inner.key}"
+            ch.inner_encoding = str(encoding_for(inner.schema))
         self._channels[(key, encoding)] = ch
         return ch
+
+    def _write_batch(self, ch: _Channel, payload: bytes, recv_ns: int) -> bool:
+        """Write a batch's items on their own topic; False = not a valid batch (recorded as is).
+
+        Log time of item i: the batch's arrival minus how much earlier than the last item it was
+        published (clipped to the last 10 s): the arrival it would have had as its own message.
+        """
+        try:
+            batch = Batch.FromString(payload)
+        except Exception:  # noqa: BLE001 - any decode failure: keep the bytes, count it
+            return False
+        items, stamps = batch.items, batch.stamp_ns
+        if len(items) != len(stamps) or not items:
+            return False
+        last = stamps[-1]
+        key, enc = ch.inner_key, ch.inner_encoding
+        for item, stamp in zip(items, stamps, strict=True):
+            self.write(key, item, enc, recv_ns - min(max(last - stamp, 0), 10_000_000_000))
+        self.counters.batches += 1
+        return True
 
     def write(self, key: str, payload: bytes, encoding: str, recv_ns: int) -> None:
         """Append one received message to the open chunk (OSError propagates to the caller)."""
         ch = self._channels.get((key, encoding))
         if ch is None:
             ch = self._register(key, encoding)
+        if ch.inner_key:
+            if self._write_batch(ch, payload, recv_ns):
+                return
+            self.counters.bad_batch += 1
         c = self.counters
         publish_ns = recv_ns
         seq = 0

@@ -10,6 +10,7 @@ import dataclasses
 from pathlib import Path
 
 from shared.config import load_dataclass
+from shared.lowlevel import LinkConfig
 
 CONFIG_PATH = Path(__file__).with_name("config.toml")
 MODES = ("realtime", "lockstep")
@@ -144,6 +145,8 @@ class SimConfig:
     robot: RobotConfig = dataclasses.field(default_factory=RobotConfig)
     pushes: tuple[PushConfig, ...] = ()
     render: RenderConfig = dataclasses.field(default_factory=RenderConfig)
+    #: state/robot out and cmd/joint in over the low-level link (shared/lowlevel.py) instead of Zenoh
+    link: LinkConfig = dataclasses.field(default_factory=LinkConfig)
 
     def validate(self) -> None:
         if self.mode not in MODES:

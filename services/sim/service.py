@@ -40,6 +40,7 @@ from services.sim.render import FrameRecorder, render_with_fallback
 from services.sim.viz import SceneBuilder
 from shared import msgs, topics
 from shared.loop import CycleStats, LatencyWindow, promote_other_threads
+from shared.lowlevel import LowLevelLink
 from shared.service import Service
 from shared.transport import Bus
 
@@ -79,6 +80,7 @@ class SimService(Service):
         self.resends = 0
         self.free_run_ticks = 0
         self.promoted_threads = 0
+        self._link: LowLevelLink | None = None
 
     # ------------------------------------------------------------------ configure
     def configure(self) -> None:
@@ -91,7 +93,11 @@ class SimService(Service):
         self._crowd_phase = CROWD_PUBLISH_PHASE % self._crowd_every
         self._scene_phase = SCENE_PUBLISH_PHASE % self._crowd_every
         self._max_ticks = round(cfg.max_sim_time_s * rate) if cfg.max_sim_time_s > 0 else 0
-        self._state_pub = self.bus.publisher(topics.ROBOT_STATE)
+        # the 1 kHz pair: over the low-level link to the WBC, or over Zenoh like the rest
+        if cfg.link.enabled:
+            self._link = LowLevelLink(self.bus, "wbc", cfg.link)
+        ports = self._link or self.bus
+        self._state_pub = ports.publisher(topics.ROBOT_STATE)
         # telemetry from the real-time loop: put on the Bus's sender thread (never waits here)
         rt = self.realtime_requested
         self._pose_pub = self.bus.publisher(topics.BASE_POSE, deferred=rt)
@@ -111,7 +117,9 @@ class SimService(Service):
         if self._recorder is not None:
             self._recorder.capture(0, core.data)
         callback = self._on_command_lockstep if self.lockstep else self._on_command_realtime
-        self.bus.subscribe(topics.JOINT_COMMAND, callback)
+        ports.subscribe(topics.JOINT_COMMAND, callback)
+        if self._link is not None and self.lockstep:
+            self._link.start_receiver()  # lockstep advances inline on the receive thread
         if self.lockstep:
             self._last_advance_ns = 0  # -> the watchdog publishes tick 0 at once
             threading.Thread(target=self._watchdog, name="sim-lockstep-watchdog", daemon=True).start()
@@ -122,8 +130,10 @@ class SimService(Service):
             self.core.rejected_length += 1
             return False
         if cmd.header.cause_stamp_ns:
-            # state published -> its command here: the closed loop as the robot sees it
-            self.cmd_latency.record(time.monotonic_ns() - cmd.header.cause_stamp_ns)
+            # state published -> its command here: the closed loop as the robot sees it (arrival
+            # time: a polled link reports the kernel's receive stamp, not the tick that read it)
+            arrival = self._link.arrival_ns if self._link is not None else time.monotonic_ns()
+            self.cmd_latency.record(arrival - cmd.header.cause_stamp_ns)
         self._latest = cmd  # reference store (atomic under the GIL); the tick picks it up
         self._rx_count += 1
         return True
@@ -133,6 +143,8 @@ class SimService(Service):
             # The loop thread got SCHED_FIFO just before the loop started (Service.run).
             self.promoted_threads = promote_other_threads(THREAD_PRIORITY_BELOW_LOOP)
         core = self.core
+        if self._link is not None:
+            self._link.poll()  # what arrived since the last tick; no receive thread in real time
         rx = self._rx_count  # read the count first: the command read next is at least that new
         if rx != self._applied_rx:
             self._applied_rx = rx
@@ -261,6 +273,7 @@ class SimService(Service):
             "fifo_threads": self.promoted_threads,
             "collisions": c.collisions,
             "fallen": int(c.fallen),
+            **(self._link.counters_snapshot() if self._link is not None else {}),
         }
 
     def on_shutdown(self) -> None:

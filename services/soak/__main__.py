@@ -149,8 +149,8 @@ def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, s
     lost_total = lost_block = lost_drop = 0
     not_recorded = RecorderConfig().exclude  # the stack's recorder runs with its defaults
     for rel in sorted(sent):
-        if rel.startswith(not_recorded):
-            continue
+        if rel.startswith(not_recorded) or rel.startswith(topics.BATCH_PREFIX):
+            continue  # batch/<key> puts carry <key>'s messages: those are counted on <key>
         got = recorded.get(f"{ns}/{rel}", 0)
         lost = max(0, sent[rel] - got)
         lost_total += lost

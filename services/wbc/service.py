@@ -40,6 +40,7 @@ from services.wbc.gait import GaitMode as CtrlMode
 from services.wbc.rt_guard import RtGuard, RtGuardConfig
 from shared import msgs, topics
 from shared.limits import load_limits
+from shared.lowlevel import LinkConfig, LowLevelLink
 from shared.service import Service
 from shared.transport import Bus
 
@@ -84,6 +85,8 @@ class WbcServiceSettings:
 class WbcConfig:
     service: WbcServiceSettings = WbcServiceSettings()
     walking: WalkingConfig = WalkingConfig()
+    #: state/robot in and cmd/joint out over the low-level link (shared/lowlevel.py) instead of Zenoh
+    link: LinkConfig = LinkConfig()
 
 
 def controller_command(
@@ -122,6 +125,7 @@ class WbcService(Service):
         self.stats.nominal_ns = 1_000_000  # state arrives at 1 kHz
         self.config = config
         self.controller = WalkingController(with_shared_lip_height(config.walking))
+        self._link: LowLevelLink | None = None
 
     def configure(self) -> None:
         self.controller.configure()
@@ -147,12 +151,17 @@ class WbcService(Service):
         self._step_cmd_arrival_ns = 0
         self._step_cmd_forwarded_seq = 0
         self._last_tick = -1
-        self.cmd_pub = self.bus.publisher(topics.JOINT_COMMAND)
+        # the 1 kHz pair: over the low-level link to the sim, or over Zenoh like the rest
+        self._link = LowLevelLink(self.bus, "sim", self.config.link) if self.config.link.enabled else None
+        ports = self._link or self.bus
+        self.cmd_pub = ports.publisher(topics.JOINT_COMMAND)
         # telemetry from the real-time loop: put on the Bus's sender thread (never waits here)
         rt = self.realtime_requested
         self.gait_pub = self.bus.publisher(topics.GAIT, deferred=rt)
         self.bus.subscribe(topics.STEP_COMMAND, self._on_step_command)
-        self.bus.subscribe(topics.ROBOT_STATE, self._on_state)
+        ports.subscribe(topics.ROBOT_STATE, self._on_state)
+        if self._link is not None:
+            self._link.start_receiver()  # before Service.run promotes the process's threads
 
     # -- inputs -----------------------------------------------------------------
     def _on_step_command(self, cmd: msgs.StepCommand) -> bool:
@@ -299,6 +308,8 @@ class WbcService(Service):
             "steps": st.step_count,
             "saturated_joints": st.saturated_joints,
         }
+        if self._link is not None:
+            out.update(self._link.counters_snapshot())
         if self._guard is not None:
             out["rt_degraded"] = int(self._guard.degraded)
             out["rt_degraded_windows"] = self._guard.degraded_windows

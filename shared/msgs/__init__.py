@@ -15,7 +15,18 @@ from shared.msgs.crowd_pb2 import CrowdState
 from shared.msgs.header_pb2 import Header
 from shared.msgs.plan_pb2 import Goal, Path, PathSample, StepCommand, StepMode
 from shared.msgs.robot_pb2 import BasePose, Foot, GaitMode, GaitStatus, JointCommand, RobotState
-from shared.msgs.system_pb2 import Clock, Counter, Diagnostics, Event, EventType, Heartbeat, Latency, LoopStats
+from shared.msgs.system_pb2 import (
+    Batch,
+    Clock,
+    Counter,
+    Diagnostics,
+    Event,
+    EventType,
+    Heartbeat,
+    Latency,
+    LinkOffer,
+    LoopStats,
+)
 
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.DESCRIPTOR.full_name: cls
@@ -32,6 +43,8 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         Event,
         Heartbeat,
         Clock,
+        LinkOffer,
+        Batch,
         SceneUpdate,
         FrameTransforms,
     )
@@ -51,6 +64,7 @@ def has_header(cls: type[Message]) -> bool:
 __all__ = [
     "MESSAGE_TYPES",
     "BasePose",
+    "Batch",
     "Clock",
     "Counter",
     "CrowdState",
@@ -66,6 +80,7 @@ __all__ = [
     "Heartbeat",
     "JointCommand",
     "Latency",
+    "LinkOffer",
     "LoopStats",
     "Path",
     "PathSample",

@@ -140,3 +140,23 @@ class Clock(_message.Message):
     sim_time_s: float
     rate: float
     def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., sim_time_s: _Optional[float] = ..., rate: _Optional[float] = ...) -> None: ...
+
+class LinkOffer(_message.Message):
+    __slots__ = ("header", "address", "session")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    ADDRESS_FIELD_NUMBER: _ClassVar[int]
+    SESSION_FIELD_NUMBER: _ClassVar[int]
+    header: _header_pb2.Header
+    address: str
+    session: int
+    def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., address: _Optional[str] = ..., session: _Optional[int] = ...) -> None: ...
+
+class Batch(_message.Message):
+    __slots__ = ("header", "items", "stamp_ns")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    ITEMS_FIELD_NUMBER: _ClassVar[int]
+    STAMP_NS_FIELD_NUMBER: _ClassVar[int]
+    header: _header_pb2.Header
+    items: _containers.RepeatedScalarFieldContainer[bytes]
+    stamp_ns: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., items: _Optional[_Iterable[bytes]] = ..., stamp_ns: _Optional[_Iterable[int]] = ...) -> None: ...

@@ -1,13 +1,15 @@
 """Benchmark: the whole real-time stack with each whole-body law, side by side, in one run.
 
     ./stack bench-stack [--scenario head_on] [--seed 0] [--runs 1] [--controller passivity qp]
+                        [--transport link zenoh]
 
 Each run is the demo's episode (services/demo/episode.py: router, recorder, sim, wbc, mpc,
 planner, viz, goal, in real time), same scenario and seed, laws alternating so both see the same
 machine. Printed per law: goal reached and time, CPU per process (vCPU, from the first robot pose
 to the end), state -> joint command latency (headers: WBC publish - state publish; and as the sim
 sees it: command arrival - state stamp), and what degraded. Compare the ratios: machines of this
-kind differ up to 3x.
+kind differ up to 3x. ``--transport link zenoh`` compares the sim <-> WBC pair over the low-level
+link (UDP, shared/lowlevel.py; the default stack) with the same pair over Zenoh.
 """
 
 from __future__ import annotations
@@ -24,13 +26,18 @@ from services.demo.episode import EpisodeSpec, control_latency_us, run_episode  
 from services.wbc.config import CONTROLLERS  # noqa: E402
 
 
-def one(controller: str, scenario: str, seed: int, out: Path) -> dict:
-    spec = EpisodeSpec(scenario=scenario, seed=seed, mode="realtime", controller=controller)
+TRANSPORTS = ("link", "zenoh")
+
+
+def one(controller: str, transport: str, scenario: str, seed: int, out: Path) -> dict:
+    spec = EpisodeSpec(scenario=scenario, seed=seed, mode="realtime", controller=controller, link=transport == "link")
     result, _ = run_episode(spec, out)
     lat = control_latency_us(result.mcap)
     sim_lat = result.loop.get("sim", {}).get("latency:state->cmd", {})
     return {
         "controller": controller,
+        "transport": transport,
+        "variant": f"{controller}/{transport}",
         "goal": result.goal_reached,
         "time_to_goal_s": result.time_to_goal_s,
         "falls": result.falls,
@@ -50,37 +57,42 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--runs", type=int, default=1, help="runs per law (alternating)")
     ap.add_argument("--controller", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS))
+    ap.add_argument("--transport", nargs="+", choices=TRANSPORTS, default=["link"], help="sim <-> WBC carrier")
     args = ap.parse_args()
     rows = []
+    variants = [(c, t) for c in args.controller for t in args.transport]
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.runs):
-            for c in args.controller:
-                rows.append(one(c, args.scenario, args.seed, Path(tmp) / f"{c}-{k}"))
+            for c, t in variants:
+                rows.append(one(c, t, args.scenario, args.seed, Path(tmp) / f"{c}-{t}-{k}"))
                 r = rows[-1]
                 print(
-                    f"[bench-stack] {c} run {k}: goal {r['goal']}, CPU total {r['cpu'].get('total', 0):.2f}", flush=True
+                    f"[bench-stack] {c}/{t} run {k}: goal {r['goal']}, CPU total {r['cpu'].get('total', 0):.2f}",
+                    flush=True,
                 )
     print(f"\nwhole stack in real time, scenario {args.scenario}, seed {args.seed}; load avg {os.getloadavg()[0]:.1f}")
     procs = sorted({p for r in rows for p in r["cpu"] if p != "total"}, key=lambda p: -rows[0]["cpu"].get(p, 0))
-    head = "law        goal  t_goal  falls | " + " ".join(f"{p[:8]:>8s}" for p in procs) + "    total |"
+    head = "law/transport    goal  t_goal  falls | " + " ".join(f"{p[:8]:>8s}" for p in procs) + "    total |"
     print(head + " hdr p50  hdr p99 | sim p50  sim p99 | wbc run p50 (us)")
     for r in rows:
         cpu = " ".join(f"{r['cpu'].get(p, 0):8.2f}" for p in procs)
         t = f"{r['time_to_goal_s']:6.1f}" if r["time_to_goal_s"] is not None else "     -"
         print(
-            f"{r['controller']:10s} {('yes' if r['goal'] else 'NO'):>4s} {t} {r['falls']:6d} | {cpu} "
+            f"{r['variant']:16s} {('yes' if r['goal'] else 'NO'):>4s} {t} {r['falls']:6d} | {cpu} "
             f"{r['cpu'].get('total', 0):8.2f} | {r['hdr_p50']:7.0f} {r['hdr_p99']:8.0f} | {r['sim_p50']:7.0f} "
             f"{r['sim_p99']:8.0f} | {r['wbc_runtime_p50']:7.0f}"
         )
         for why in r["degradation"]:
             print(f"    {why}")
-    if len(args.controller) == 2:
-        a = [r for r in rows if r["controller"] == args.controller[0]]
-        b = [r for r in rows if r["controller"] == args.controller[1]]
-        for name in ("wbc", "total"):
+    for field, values in (("controller", args.controller), ("transport", args.transport)):
+        if len(values) != 2:
+            continue
+        a = [r for r in rows if r[field] == values[0]]
+        b = [r for r in rows if r[field] == values[1]]
+        for name in ("wbc", "sim", "recorder", "total"):
             ra = sum(r["cpu"].get(name, 0) for r in a) / len(a)
             rb = sum(r["cpu"].get(name, 0) for r in b) / len(b)
-            print(f"CPU {name}: {args.controller[0]}/{args.controller[1]} = {ra / max(rb, 1e-9):.2f}")
+            print(f"CPU {name}: {values[0]}/{values[1]} = {ra / max(rb, 1e-9):.2f}")
     return 0
 
 

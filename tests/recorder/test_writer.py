@@ -197,3 +197,29 @@ def test_corrupt_inputs_raise_one_line_read_errors(tmp_path: Path) -> None:
         assert "\n" not in str(info.value)
     with pytest.raises(McapReadError, match="cannot open"):
         McapFile(tmp_path / "missing.mcap")
+
+
+ENC_BATCH = "application/protobuf;digitnav.Batch"
+
+
+def test_a_batch_is_written_as_its_items_on_their_own_topic(tmp_path: Path) -> None:
+    """The low-level link's batch/state/robot: each item a RobotState on state/robot, publish
+    time from its header, log time spaced like the publish stamps, ending at the arrival."""
+    w = LogWriter(cfg_for(tmp_path), "digit")
+    b = msgs.Batch()
+    for i in range(1, 6):
+        b.items.append(state_bytes(i, 1_000_000 * i))
+        b.stamp_ns.append(1_000_000 * i)
+    w.write("digit/batch/state/robot", b.SerializeToString(), ENC_BATCH, 9_000_000)
+    w.write("digit/batch/state/robot", b"\xff not a batch", ENC_BATCH, 9_500_000)  # kept as it came
+    short = msgs.Batch(items=[state_bytes(9, 9)])  # no stamps: mismatched, kept as it came
+    w.write("digit/batch/state/robot", short.SerializeToString(), ENC_BATCH, 9_600_000)
+    w.close()
+    got = list(read_messages(w.path))
+    states = [m for m in got if m.topic == "digit/state/robot"]
+    assert [msgs.RobotState.FromString(m.data).header.seq for m in states] == [1, 2, 3, 4, 5]
+    assert [m.publish_time_ns for m in states] == [1_000_000 * i for i in range(1, 6)]
+    assert [m.log_time_ns for m in states] == [5_000_000, 6_000_000, 7_000_000, 8_000_000, 9_000_000]
+    assert states[0].schema_name == "digitnav.RobotState"
+    assert [m.topic for m in got if m.topic != "digit/state/robot"] == ["digit/batch/state/robot"] * 2
+    assert w.counters.batches == 1 and w.counters.bad_batch == 2 and w.counters.written == 7

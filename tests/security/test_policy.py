@@ -32,6 +32,11 @@ def test_only_wbc_commands_joints_and_only_sim_publishes_state() -> None:
     assert acl["default_permission"] == "deny"
     assert put_writers(acl, "digit/cmd/joint") == {"wbc"}
     assert put_writers(acl, "digit/state/robot") == {"sim"}
+    # the low-level link: only the owner may say where its end listens, or carry its recorded copy
+    assert put_writers(acl, "digit/link/wbc") == {"wbc"}
+    assert put_writers(acl, "digit/link/sim") == {"sim"}
+    assert put_writers(acl, "digit/batch/cmd/joint") == {"wbc"}
+    assert put_writers(acl, "digit/batch/state/robot") == {"sim"}
     assert put_writers(acl, "digit/**") - {"replay"} == {i.name for i in policy.IDENTITIES} - {"replay"}
     assert "replay" not in put_writers(acl, "digit/**")
     assert put_writers(acl, "replay/**") == {"replay"}

@@ -49,8 +49,18 @@ def _ns(*relative: str) -> tuple[str, ...]:
 
 
 IDENTITIES: tuple[Identity, ...] = (
-    Identity("sim", _ns("state/robot", "state/pose", "crowd/state", "viz/scene", "viz/tf"), _ns("cmd/joint")),
-    Identity("wbc", _ns("cmd/joint", "gait/status"), _ns("state/robot", "plan/step")),
+    # link/<name>: where its end of the low-level link receives (shared/lowlevel.py); only the
+    # peer may read it, and only the owner may put it, so no one else can redirect the 1 kHz pair
+    Identity(
+        "sim",
+        _ns("state/robot", "state/pose", "crowd/state", "viz/scene", "viz/tf", "link/sim", "batch/state/robot"),
+        _ns("cmd/joint", "link/wbc"),
+    ),
+    Identity(
+        "wbc",
+        _ns("cmd/joint", "gait/status", "link/wbc", "batch/cmd/joint"),
+        _ns("state/robot", "plan/step", "link/sim"),
+    ),
     Identity("mpc", _ns("plan/step"), _ns("crowd/state", "gait/status", "plan/goal", "plan/path")),
     Identity("planner", _ns("plan/path"), _ns("crowd/state", "plan/goal", "state/pose")),
     Identity("goal", _ns("plan/goal"), _ns("plan/goal")),
