@@ -8,7 +8,7 @@ state is converted between the two libraries' conventions:
   ``qvel = [v_world(3), omega_body(3), joints]`` (linear velocity in the world frame,
   angular velocity in the body frame).
 * Pinocchio free flyer: ``q = [p_world(3), quat_xyzw(4), joints]``,
-  ``v = [v_body(3), omega_body(3), joints]`` (both in the body frame, WALKING.md sec. 5 pitfall 1).
+  ``v = [v_body(3), omega_body(3), joints]`` (both in the body frame, docs/WALKING.md sec. 5 pitfall 1).
 
 The joint order (and so the order of q, v and torques after the base) is the same in both
 libraries and equals the actuator order.
@@ -52,14 +52,14 @@ LEFT_LEG: tuple[int, ...] = tuple(range(0, 6))  # indices into JOINT_NAMES
 RIGHT_LEG: tuple[int, ...] = tuple(range(6, 12))
 ARMS: tuple[int, ...] = tuple(range(12, 20))
 
-#: Joint torque limits (Nm), FACTS sec. 3 (gear x motor ctrlrange); the ankle box keeps the
-#: toe-motor limit |1.66 tau_roll| + |0.52 tau_pitch| <= 42 Nm (WALKING.md sec. 6). Must equal
+#: Joint torque limits (Nm), docs/ROBOT.md "Actuators" (gear x motor ctrlrange); the ankle box keeps the
+#: toe-motor limit |1.66 tau_roll| + |0.52 tau_pitch| <= 42 Nm (docs/WALKING.md sec. 6). Must equal
 #: the actuator ctrlrange in digit.xml (checked by tests/robot_model).
 _LEG_TORQUE = (113.0, 79.2, 216.9, 231.3, 40.0, 12.5)
 _ARM_TORQUE = (113.0, 113.0, 79.2, 113.0)
 TORQUE_LIMITS_NM: tuple[float, ...] = _LEG_TORQUE * 2 + _ARM_TORQUE * 2
 
-#: Joint speed limits (rad/s) = max no-load motor speed / gear, FACTS sec. 3.
+#: Joint speed limits (rad/s) = max no-load motor speed / gear, docs/ROBOT.md "Actuators".
 _LEG_SPEED = (4.58, 7.33, 8.51, 8.51, 11.5, 11.5)
 _ARM_SPEED = (4.58, 4.58, 7.33, 4.58)
 VELOCITY_LIMITS_RADPS: tuple[float, ...] = _LEG_SPEED * 2 + _ARM_SPEED * 2
@@ -94,7 +94,7 @@ def load_pinocchio() -> pin.Model:
     """Build the Pinocchio model from the same MJCF; torque/speed limits are filled in.
 
     ``buildModelFromMJCF`` imports inertias, armature and damping but leaves ``effortLimit`` at
-    inf (FACTS sec. 7), so the actuator ctrlrange is read back from MuJoCo here.
+    inf (docs/ROBOT.md "Pinocchio"), so the actuator ctrlrange is read back from MuJoCo here.
     """
     model = pin.buildModelFromMJCF(str(MODEL_PATH))
     mj_model = mujoco.MjModel.from_xml_path(str(MODEL_PATH))
@@ -128,7 +128,7 @@ STAND_JOINT_Q: tuple[float, ...] = _stand_joint_q()
 
 
 # --------------------------------------------------------------------------------------------
-# MuJoCo <-> Pinocchio state conversion (the only place it is done; WALKING.md sec. 5 pitfall 1)
+# MuJoCo <-> Pinocchio state conversion (the only place it is done; docs/WALKING.md sec. 5 pitfall 1)
 # --------------------------------------------------------------------------------------------
 
 

@@ -1,7 +1,7 @@
 <!--
   Digit-like biped: our own simplified, serial-chain MJCF (primitive geoms only).
 
-  Written for this project from the figures in shared/reference/digit/FACTS.md (masses, CoMs,
+  Written for this project from the figures in docs/ROBOT.md (masses, CoMs,
   inertias, joint spacing, torque/speed limits, armature); geometry and numbers are rounded or
   refit, no file of the source model was copied.
 
@@ -14,9 +14,9 @@
   Sign conventions: all hinge axes are +x/+y/+z of the pelvis frame at zero angle. Positive hip/knee/ankle
   pitch rotates the distal link backwards (knee > 0 is flexion); positive hip roll moves the left foot
   outward (+y) and the right foot inward.
-  Torque limits: motor actuators with gear 1, ctrlrange in joint-torque units (FACTS sec. 3 gear x ctrlrange).
+  Torque limits: motor actuators with gear 1, ctrlrange in joint-torque units (docs/ROBOT.md "Actuators": gear x ctrlrange).
   The ankle box (40 Nm pitch, 12.5 Nm roll) keeps |1.66 tau_roll| + |0.52 tau_pitch| <= 42 Nm, the
-  toe-motor limit (WALKING.md sec. 6).
+  toe-motor limit (docs/WALKING.md sec. 6).
   Collision filtering (contype/conaffinity bits): 1 = floor, 2 = torso/hips/arms, 4 = left leg,
   8 = right leg. Every robot geom collides with the floor (a fall shows up as a non-foot contact);
   the two legs collide with each other (legs crossing); nothing else self-collides.
@@ -50,7 +50,7 @@
       <geom contype="8" conaffinity="5"/>
     </default>
     <default class="foot">
-      <!-- WALKING.md sec. 6: stiff solref makes the "swing Fz > 40 N" touchdown rule fire every step -->
+      <!-- docs/WALKING.md sec. 6: stiff solref makes the "swing Fz > 40 N" touchdown rule fire every step -->
       <geom type="box" size="0.1175 0.04 0.0115" pos="0.055 0 -0.0535" solref="0.005 1" friction="1.0"
             condim="3" rgba="0.2 0.2 0.22 1"/>
     </default>
@@ -63,7 +63,7 @@
 
     <body name="pelvis" pos="0 0 0.99086">
       <freejoint name="root"/>
-      <!-- torso/base of FACTS sec. 8 (15.03 kg, CoM 0.259 m above the hip-roll height) -->
+      <!-- torso/base of docs/ROBOT.md "Masses" (15.03 kg, CoM 0.259 m above the hip-roll height) -->
       <inertial pos="0.002 0 0.259" mass="15.028" diaginertia="0.376 0.344 0.099"/>
       <geom name="torso" class="torso" type="box" size="0.0975 0.087 0.245" pos="0 0 0.21"/>
       <geom name="head" class="torso" type="sphere" size="0.08" pos="0.02 0 0.54"/>
@@ -80,12 +80,12 @@
           <joint name="left_hip_yaw" axis="0 0 1" range="-0.70 0.70" armature="0.0679"/>
           <geom name="left_hip_yaw_link" class="torso" type="cylinder" size="0.045 0.02" pos="0 0 -0.02"/>
           <body name="left_thigh" pos="0 0.007 -0.0675">
-            <!-- hip-pitch body + knee motor (FACTS: 6.42 kg, mass concentrated near the hip) -->
+            <!-- hip-pitch body + knee motor (docs/ROBOT.md: 6.42 kg, mass concentrated near the hip) -->
             <inertial pos="0.02 0.02 -0.09" mass="6.422" diaginertia="0.0480 0.0500 0.0180"/>
             <joint name="left_hip_pitch" axis="0 1 0" range="-1.57 1.05"/>
             <geom name="left_thigh" class="left_leg" type="capsule" size="0.05" fromto="0 0 -0.03 0 0 -0.36"/>
             <body name="left_shin" pos="0 0 -0.43">
-              <!-- knee + shin + tarsus + heel spring + toe cranks/rods lumped (FACTS: 2.12 + 2.00 kg) -->
+              <!-- knee + shin + tarsus + heel spring + toe cranks/rods lumped (docs/ROBOT.md: ~4.1 kg) -->
               <inertial pos="0 0 -0.13" mass="4.126" diaginertia="0.0620 0.0620 0.0060"/>
               <joint name="left_knee" axis="0 1 0" range="-0.10 2.40"/>
               <geom name="left_shin" class="left_leg" type="capsule" size="0.035" fromto="0 0 -0.02 0 0 -0.38"/>
@@ -183,7 +183,7 @@
   </worldbody>
 
   <actuator>
-    <!-- FACTS sec. 3: joint torque limit = gear x motor ctrlrange; order == joint order -->
+    <!-- docs/ROBOT.md "Actuators": joint torque limit = gear x motor ctrlrange; order == joint order -->
     <motor name="left_hip_roll" joint="left_hip_roll" ctrlrange="-113.0 113.0"/>
     <motor name="left_hip_yaw" joint="left_hip_yaw" ctrlrange="-79.2 79.2"/>
     <motor name="left_hip_pitch" joint="left_hip_pitch" ctrlrange="-216.9 216.9"/>
@@ -213,7 +213,7 @@
   </sensor>
 
   <keyframe>
-    <!-- nominal stand: hip pitch -0.35, knee 0.7, ankle -0.35 rad (WALKING.md sec. 6), feet flat;
+    <!-- nominal stand: hip pitch -0.35, knee 0.7, ankle -0.35 rad (docs/WALKING.md sec. 6), feet flat;
          base height so that the soles touch z = 0. qpos order = joint order above. -->
     <key name="stand"
          qpos="0 0 0.99086 1 0 0 0

@@ -1,6 +1,6 @@
 """ETH/UCY trajectories (Social-GAN text format) -> ego-centric planner samples.
 
-Protocol (PLANNER.md "Data", paper Sec. II-B):
+Protocol (docs/PLANNER.md "Data", paper Sec. II-B):
 
 * one row per observation, ``frame ped x y`` in meters, 10 frame ids = 0.4 s;
 * a window is 8 observed + 8 future steps; every pedestrian fully observed in

@@ -1,6 +1,6 @@
 """A small differentiable Signal Temporal Logic (STL) robustness module.
 
-Quantitative semantics as in STLCG (PLANNER.md "STL specifications", paper
+Quantitative semantics as in STLCG (docs/PLANNER.md "STL specifications", paper
 Sec. II-C): ``rho(s <= c) = c - s``, ``rho(s >= c) = s - c``, ``and`` = min,
 ``or`` = max, ``not`` = negation, ``always_[a,b]`` = min over the window,
 ``eventually_[a,b]`` = max over the window. Windows are in samples and are

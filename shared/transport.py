@@ -10,7 +10,7 @@ callback; anything that fails (bad bytes, wrong schema, NaN/inf, duplicate or
 out-of-order sequence numbers) is dropped and counted by reason, never passed
 on and never raised into Zenoh. Callbacks run inline on the receive thread:
 that measured as fast as a blocking ``recv`` in the main thread and saves a
-thread wake-up per message (see ARCHITECTURE.md figures).
+thread wake-up per message (docs/ARCHITECTURE.md "Real-time budget").
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ fallback; SIGSTOP keeps the socket open, so only the heartbeat or a data-path
 reaction sees it), what the robot did (fell / kept walking / stopped), whether a
 restarted service rejoined, and for the recorder how many messages the recovered
 log kept and how long before the kill its last one was logged (at most one chunk
-= one flush period lost). Expected behaviour: ARCHITECTURE.md "Failure behaviour".
+= one flush period lost). Expected behaviour: docs/ARCHITECTURE.md "Failure behaviour".
 """
 
 from __future__ import annotations

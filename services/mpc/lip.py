@@ -120,7 +120,7 @@ class LipModel:
         """Touchdown velocity / mean speed of the periodic gait, (wT/2) coth(wT/2).
 
         The CoM is slowest above the foot, so a path's mean speed corresponds
-        to a touchdown velocity about 1.13x larger (WALKING.md section 1).
+        to a touchdown velocity about 1.13x larger (docs/WALKING.md section 1).
         """
         half = 0.5 * self.omega * self.step_time_s
         return half / math.tanh(half)

@@ -1,4 +1,4 @@
-"""Non-learned baselines, evaluated on the same windows as the planners (PLANNER.md "Evaluation").
+"""Non-learned baselines, evaluated on the same windows as the planners (docs/PLANNER.md "Evaluation").
 
 All take ego-centred inputs (current position = origin) and return ``[N, K, T, 2]``.
 """

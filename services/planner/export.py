@@ -6,6 +6,11 @@
 The file holds E_ego, E_ped, E_goal and D_latent (``PlannerNet``) plus a
 ``meta.json`` extra file (config, limits, val metrics). Loaders need only
 ``torch.jit.load``; no project model class is imported (see shared/social_planner.py).
+
+TorchScript records where each scripted function's source came from: absolute paths of this
+checkout and of the virtual environment. A committed model must not carry one machine's
+layout, so every export is scrubbed (``scrub_machine_paths``): repository files become relative
+paths, library files ``site-packages/...``. ``--scrub FILE...`` does that to existing files.
 """
 
 from __future__ import annotations
@@ -13,6 +18,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
+import pickle
+import site
+import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +32,59 @@ from services.planner.model import ModelConfig, SocialCVAE
 from shared.limits import LIMITS_PATH, load_limits
 
 MAX_FILE_BYTES = 5 * 1024 * 1024
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _machine_prefixes() -> list[tuple[str, str]]:
+    """(absolute prefix, replacement), longest first: site-packages dirs, then the repository."""
+    libs = {p for p in [*site.getsitepackages(), site.getusersitepackages(), *sys.path] if p.endswith("site-packages")}
+    out = [(str(Path(p).resolve()) + os.sep, "site-packages/") for p in libs]
+    out += [(p + os.sep, "site-packages/") for p in libs]
+    out.append((str(REPO_ROOT) + os.sep, ""))
+    return sorted(set(out), key=lambda kv: -len(kv[0]))
+
+
+def _scrub(obj: Any, prefixes: list[tuple[str, str]]) -> Any:
+    if isinstance(obj, str):
+        for prefix, repl in prefixes:
+            obj = obj.replace(prefix, repl)
+        return obj
+    if isinstance(obj, tuple):
+        return tuple(_scrub(x, prefixes) for x in obj)
+    if isinstance(obj, list):
+        return [_scrub(x, prefixes) for x in obj]
+    return obj
+
+
+def scrub_machine_paths(path: str | Path) -> int:
+    """Rewrite a TorchScript archive without this machine's absolute paths; returns records changed.
+
+    Source records (``code/*.py``), their debug tables (``*.debug_pkl``: pickled tuples of plain
+    strings and ints) and ``extra/meta.json`` are rewritten; tensors are copied byte for byte.
+    The archive is written with PyTorch's own writer (it aligns tensor records) and replaces the
+    file only once complete.
+    """
+    path = Path(path)
+    prefixes = _machine_prefixes()
+    reader = torch._C.PyTorchFileReader(str(path))
+    changed = 0
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        out = Path(tmp) / path.name  # same basename: the archive's folder name inside the zip
+        writer = torch._C.PyTorchFileWriter(str(out))
+        for name in reader.get_all_records():
+            data = reader.get_record(name)
+            new = data
+            if name.endswith(".debug_pkl"):
+                new = pickle.dumps(_scrub(pickle.loads(data), prefixes), protocol=2)  # noqa: S301 - our own file
+            elif name.endswith((".py", ".json")):
+                new = _scrub(data.decode(), prefixes).encode()
+            if new != data:
+                changed += 1
+            writer.write_record(name, new, len(new))
+        writer.write_end_of_file()
+        del writer
+        os.replace(out, path)
+    return changed
 
 
 def model_from_checkpoint(path: str | Path, limits_path: str | Path = LIMITS_PATH) -> tuple[SocialCVAE, dict[str, Any]]:
@@ -52,6 +115,7 @@ def export_planner(
         "output": "paths[B,K,8,2] (m, ego-centred, 0.4 s spacing)",
     }
     torch.jit.save(scripted, str(out), _extra_files={"meta.json": json.dumps(meta, indent=1)})
+    scrub_machine_paths(out)
     size = out.stat().st_size
     if size > MAX_FILE_BYTES:
         raise ValueError(f"{out}: {size} bytes exceeds the {MAX_FILE_BYTES} byte budget; shrink the model")
@@ -66,10 +130,17 @@ def read_meta(path: str | Path) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", required=True, type=Path)
-    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--checkpoint", type=Path)
+    ap.add_argument("--out", type=Path)
     ap.add_argument("--limits", type=Path, default=LIMITS_PATH)
+    ap.add_argument("--scrub", type=Path, nargs="+", metavar="FILE", help="only remove machine paths from these files")
     args = ap.parse_args(argv)
+    if args.scrub:
+        for f in args.scrub:
+            print(f"{f}: {scrub_machine_paths(f)} records rewritten")
+        return
+    if args.checkpoint is None or args.out is None:
+        ap.error("--checkpoint and --out are required (or --scrub FILE...)")
     model, ckpt = model_from_checkpoint(args.checkpoint, args.limits)
     path = export_planner(model, args.out, dict(ckpt.get("meta", {})), args.limits)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")

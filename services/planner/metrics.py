@@ -1,4 +1,4 @@
-"""Per-path metrics shared by training (val model selection) and evaluation (PLANNER.md "Evaluation")."""
+"""Per-path metrics shared by training (val model selection) and evaluation (docs/PLANNER.md "Evaluation")."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 ``PlannerCore.step(crowd, robot, goal, now_s=..., robot_stamp_s=..., crowd_stamp_s=...)``
 returns ``(path_xy [8,2], samples [K,8,2], scores)``. Inputs are world-frame meters.
 
-Stale / invalid input handling (ARCHITECTURE.md "Failure behaviour"):
+Stale / invalid input handling (docs/ARCHITECTURE.md "Failure behaviour"):
 
 * robot history missing, non-finite or older than ``robot_timeout_s``: no plan is
   made; the path holds the last known robot position (``fallback="hold"``), and

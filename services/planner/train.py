@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from services.planner.export import export_planner
+from services.planner.export import REPO_ROOT, export_planner
 from services.planner.metrics import summarize
 from services.planner.model import ModelConfig, SocialCVAE
 from shared.eth_ucy import EgoSamples, load_split
@@ -74,6 +74,12 @@ class TrainConfig:
     # STL runs: epochs and sigma are chosen among those with val violation rates <= this.
     max_val_violation_rate: float = 0.05
     seed: int = 0
+
+
+def _repo_relative(path: str | Path) -> str:
+    """A path as recorded in checkpoints and models: relative to the repository when inside it."""
+    p = Path(path).resolve()
+    return str(p.relative_to(REPO_ROOT)) if p.is_relative_to(REPO_ROOT) else str(path)
 
 
 def _batch_tensors(data: EgoSamples, idx: np.ndarray, max_neighbours: int) -> dict[str, torch.Tensor]:
@@ -219,7 +225,7 @@ def train(
                 "split": cfg.split,
                 "use_stl": cfg.use_stl,
                 "decoder": model_cfg.decoder,
-                "limits_file": str(limits_path),
+                "limits_file": _repo_relative(limits_path),
             },
         }
         if not best_only:

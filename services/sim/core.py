@@ -39,7 +39,7 @@ from services.sim.scenario import Scenario, load_scenario, robot_radius_m
 from services.sim.scene import HIDDEN_Z_M, build_model, pedestrian_mocap_ids
 from shared.msgs import BasePose, CrowdState, EventType, RobotState
 
-# Foot contact hysteresis (N, vertical force): WALKING.md's touchdown rule is "swing Fz > 40 N".
+# Foot contact hysteresis (N, vertical force): docs/WALKING.md sec. 4's touchdown rule is "swing Fz > 40 N".
 TOUCHDOWN_N = 40.0
 LIFTOFF_N = 10.0
 FOOT_NAMES = ("left foot", "right foot")  # EVENT_CONTACT subject_id 0 / 1

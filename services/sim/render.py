@@ -131,7 +131,7 @@ def preview_frames(scenario: str, seconds: float, frames_path: Path, fps: float 
     core = SimCore(cfg)
     rec = FrameRecorder(core.model, core.control_dt_s, fps, seconds)
     q_stand = core.data.qpos[7:].copy()
-    kp, kd = 1000.0, 20.0  # FACTS sec. 8: 800-1400 Nm/rad holds a stand without balance control
+    kp, kd = 1000.0, 20.0  # docs/ROBOT.md "Standing": 800-1400 Nm/rad holds a stand without balance control
     for _ in range(int(seconds / core.control_dt_s)):
         core.apply_command(kp * (q_stand - core.data.qpos[7:]) - kd * core.data.qvel[6:])
         core.step_tick()

@@ -1,4 +1,4 @@
-"""ALIP one-step-ahead foot placement (Gong & Grizzle, arXiv 2008.10763; WALKING.md sec. 1).
+"""ALIP one-step-ahead foot placement (Gong & Grizzle, arXiv 2008.10763; docs/WALKING.md sec. 1).
 
 State about the stance contact point, in the stance-heading frame (x forward, y left):
 x_c, y_c = CoM relative to the stance sole; L = whole-body angular momentum about that point.
@@ -141,7 +141,7 @@ class AlipPlanner:
 
 
 class StepSpeedIntegrator:
-    """Per-step integral on the sagittal speed error (WALKING.md sec. 6: gain 0.3, clamp +/-0.3 m/s)."""
+    """Per-step integral on the sagittal speed error (docs/WALKING.md sec. 1: gain 0.3, clamp +/-0.3 m/s)."""
 
     def __init__(self, gain: float, clamp_mps: float, enabled: bool = True) -> None:
         self.gain = gain

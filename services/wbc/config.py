@@ -1,6 +1,6 @@
 """Walking-controller configuration (one dataclass tree; defaults = the values the suite passes with).
 
-Gains and weights follow WALKING.md sec. 6 ("Walking controller that worked") unless noted.
+Gains and weights: docs/WALKING.md sec. 1-4 (the section is named where a value is set).
 """
 
 from __future__ import annotations
@@ -10,13 +10,13 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class GaitConfig:
-    step_time_s: float = 0.4  # paper / WALKING.md sec. 1
+    step_time_s: float = 0.4  # paper / docs/WALKING.md sec. 1
     #: commanded lateral step width W (m). The paper uses 0.4 m; see STATUS.md for the comparison.
     step_width_m: float = 0.40
-    #: touchdown rule (WALKING.md sec. 5/6): switch when s >= min_switch_phase and swing Fz > threshold, or at s >= 1
+    #: touchdown rule (docs/WALKING.md sec. 4): switch when s >= min_switch_phase and swing Fz > threshold, or at s >= 1
     min_switch_phase: float = 0.5
     touchdown_force_n: float = 40.0
-    #: torque blend after each contact switch (WALKING.md sec. 5 pitfall 2: 20-50 ms); 0 = instant
+    #: torque blend after each contact switch (docs/WALKING.md sec. 5 pitfall 2: 20-50 ms); 0 = instant
     torque_blend_s: float = 0.02
     #: no command for this long -> stop walking and stand on both feet (task: ~2 s)
     stand_timeout_s: float = 2.0
@@ -38,14 +38,14 @@ class GaitConfig:
 class AlipConfig:
     com_height_m: float = 0.90  # H, the CoM height the QP holds (stand keyframe: 0.913 m)
     gravity_mps2: float = 9.81
-    #: WALKING.md sec. 1: commanding an average speed needs Ly_des scaled by (lT/2)coth(lT/2) = 1.134
+    #: docs/WALKING.md sec. 1: commanding an average speed needs Ly_des scaled by (lT/2)coth(lT/2) = 1.134
     average_speed_scaling: bool = True
-    max_step_x_m: float = 0.6  # WALKING.md sec. 5 pitfall 5
+    max_step_x_m: float = 0.6  # docs/WALKING.md sec. 5 pitfall 5
     min_step_y_m: float = 0.10
-    #: WALKING.md sec. 1 quotes 0.60 m (Cassie); our hip-roll range (1.0 rad) reaches 0.8 m and the
+    #: docs/WALKING.md sec. 1 quotes 0.60 m (Cassie); our hip-roll range (1.0 rad) reaches 0.8 m and the
     #: 150 N lateral push at the end of a step needs it (with 0.60 m the next step cannot catch the CoM)
     max_step_y_m: float = 0.80
-    freeze_before_touchdown_s: float = 0.05  # placement frozen in the last 0.05 s (sec. 6)
+    freeze_before_touchdown_s: float = 0.05  # placement frozen in the last 0.05 s (sec. 1)
     max_heading_change_rad: float = 0.2618  # 15 deg per step (sec. 5 pitfall 4)
     #: turn envelope: the full heading change per step up to this commanded speed, then linearly
     #: less, down to ``turn_ratio_at_max_speed`` of it at ``turn_max_speed_mps``. Every live fall of
@@ -58,7 +58,7 @@ class AlipConfig:
 
 @dataclass(frozen=True)
 class SpeedLoopConfig:
-    """Per-step integrator on the sagittal speed error (WALKING.md sec. 6: needed to reach the command)."""
+    """Per-step integrator on the sagittal speed error (docs/WALKING.md sec. 1: needed to reach the command)."""
 
     gain: float = 0.3
     clamp_mps: float = 0.3
@@ -68,8 +68,8 @@ class SpeedLoopConfig:
 @dataclass(frozen=True)
 class SwingConfig:
     clearance_m: float = 0.08
-    end_height_m: float = -0.002  # aim 2 mm below the ground so steps last the full T (sec. 6)
-    xy_blend_end_phase: float = 0.9  # horizontal blend finishes at s = 0.9 (sec. 6)
+    end_height_m: float = -0.002  # aim 2 mm below the ground so steps last the full T (sec. 4)
+    xy_blend_end_phase: float = 0.9  # horizontal blend finishes at s = 0.9 (sec. 4)
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ class TaskGains:
 class QpConfig:
     pelvis_orientation: TaskGains = TaskGains(50.0, 15.0, 10.0)
     com_height: TaskGains = TaskGains(100.0, 20.0, 100.0)
-    com_horizontal_weight: float = 100.0  # LIP feedforward only while walking (sec. 6)
+    com_horizontal_weight: float = 100.0  # LIP feedforward only while walking (sec. 3)
     #: CoM xy PD used in double support (standing)
     com_stand: TaskGains = TaskGains(30.0, 12.0, 100.0)
     swing_position: TaskGains = TaskGains(625.0, 50.0, 100.0)
@@ -101,7 +101,7 @@ class QpConfig:
     internal_force_weight: float = 1e-1
     qdd_regularization: float = 1e-6
     friction_coefficient: float = 0.6
-    cop_half_length_m: float = 0.02  # CoP box +/- 2 cm x +/- 1 cm (sec. 6)
+    cop_half_length_m: float = 0.02  # CoP box +/- 2 cm x +/- 1 cm (sec. 3)
     cop_half_width_m: float = 0.01
     cop_half_length_stand_m: float = 0.08  # standing uses most of the sole
     cop_half_width_stand_m: float = 0.03

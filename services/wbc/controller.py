@@ -5,7 +5,7 @@ passivity.py, docs/PASSIVITY.md) or ``"qp"`` (the TSID-style QP, wbc_qp.py). Thi
 what both share: gait, ALIP, swing, commands, torque blending; it hands the law a ``TaskTargets``
 (targets.py) per tick.
 
-Per tick (WALKING.md sec. 5 "Loop" and sec. 6):
+Per tick (docs/WALKING.md sec. 5):
   1. state -> Pinocchio q, v (robot_model conversion) -> RobotDynamics (M, h, Jacobians, drifts, CoM, L).
   2. gait: phase s = (t - t0)/T; touchdown when s >= 0.5 and swing Fz > 40 N, or at s >= 1.
      At each touchdown the per-step speed integrator is updated and the next step command consumed.
@@ -321,7 +321,7 @@ class WalkingController:
         p_st = dyn.foot_pos[stance]
         H = cfg.alip.com_height_m
         g = cfg.alip.gravity_mps2
-        # ---- ALIP state about the stance sole, stance-heading frame (WALKING.md sec. 1) ----
+        # ---- ALIP state about the stance sole, stance-heading frame (docs/WALKING.md sec. 1) ----
         psi = self._heading_frame
         c, sn = math.cos(psi), math.sin(psi)
         com = dyn.com
@@ -363,7 +363,7 @@ class WalkingController:
         """Re-time the step when a lateral placement clamp is active (e.g. after a lateral push).
 
         A push towards the stance side asks the swing foot to cross the stance leg, and a hard
-        push outwards asks for more than the reach; the one-step ALIP placement (WALKING.md sec. 1)
+        push outwards asks for more than the reach; the one-step ALIP placement (docs/WALKING.md sec. 1)
         then cannot reach L_des. Changing when the step ends changes both where the CoM is at
         touchdown and how soon the next, unclamped foot can act, so pick the remaining time that
         minimises the two-step L error (alip.two_step_error), among the times in which the swing

@@ -108,7 +108,7 @@ class RobotDynamics:
         return pin.getFrameVelocity(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED).vector
 
     def angular_momentum_about(self, point: np.ndarray) -> np.ndarray:
-        """Whole-body angular momentum about a world point: L = L_com + m (c - p) x v_c (WALKING.md sec. 1)."""
+        """Whole-body angular momentum about a world point: L = L_com + m (c - p) x v_c (docs/WALKING.md sec. 1)."""
         r0, r1, r2 = self.com[0] - point[0], self.com[1] - point[1], self.com[2] - point[2]
         v0, v1, v2 = self.com_vel
         m = self.mass

@@ -1,4 +1,4 @@
-"""Gait phase, stance switching and torque blending (WALKING.md sec. 5 "Stance detection", pitfall 2).
+"""Gait phase, stance switching and torque blending (docs/WALKING.md sec. 4 "Gait" and sec. 5 pitfall 2).
 
 A step lasts nominally T; s = (t - t_step_start) / T_step (T_step = T except the first step).
 The swing foot becomes the stance foot when s >= min_switch_phase and its floor normal force

@@ -62,7 +62,7 @@ def saturation_percent(result: ScenarioResult) -> float:
 
 
 def slip_p99_mps(result: ScenarioResult) -> float:
-    """99th percentile of the stance-sole horizontal speed (WALKING.md sec. 5: log foot slip).
+    """99th percentile of the stance-sole horizontal speed (docs/WALKING.md sec. 5: log foot slip).
 
     Dominated by the ~30 ms after each touchdown (impact slide); mid-stance it is a few mm/s.
     """

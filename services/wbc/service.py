@@ -6,7 +6,7 @@ Ports:
        plan = the step command in force), ``gait/status`` (25 Hz and at every touchdown)
 Rate: input-driven; the controller runs inline on Zenoh's receive thread (no hand-off).
 
-Failure behaviour (ARCHITECTURE.md): no fresh state -> no command (the sim's damping takes over);
+Failure behaviour (docs/ARCHITECTURE.md): no fresh state -> no command (the sim's damping takes over);
 no step command (or a STOP, or one older than ``step_command_timeout_s``) -> the controller
 walks in place, then stands. A robot state whose tick goes backwards comes from a restarted
 sim (a new world): the controller resets its gait and starts standing from that state.

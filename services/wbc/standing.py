@@ -1,6 +1,6 @@
 """Standing controller: joint PD about the ``stand`` pose plus contact-consistent gravity compensation.
 
-WALKING.md sec. 6 ("Standing"): joint PD alone lets the robot sag and fall forward; what stands is
+docs/WALKING.md sec. 6 ("Standing"): joint PD alone lets the robot sag and fall forward; what stands is
 PD plus a gravity feedforward in which the floating base's gravity wrench is carried by the two
 feet. With both soles on the ground the static balance is
 

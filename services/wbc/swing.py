@@ -1,4 +1,4 @@
-"""Swing-foot reference (WALKING.md sec. 4 "common elements" and sec. 6).
+"""Swing-foot reference (docs/WALKING.md sec. 4).
 
 Horizontal: cosine blend from the liftoff position to the (per-tick updated) ALIP target,
 finishing at s = 0.9 with zero velocity. Vertical: a cosine bump of ``clearance`` on top of a

@@ -1,4 +1,4 @@
-"""TSID-style whole-body QP (WALKING.md sec. 5 "Low level" and sec. 6 "Walking controller that worked").
+"""TSID-style whole-body QP (docs/WALKING.md sec. 3).
 
 One of the two whole-body laws (``walking.controller = "qp"``; the default is the passivity law,
 passivity.py, docs/PASSIVITY.md). It enforces torque limits, friction, the CoP box and the yaw-moment

@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     order = rng.permutation(len(queue))  # interleave scenes
     planners = {}
     gc.collect()
-    gc.freeze()  # the service does the same after start-up (ARCHITECTURE.md: no gc pauses in loops)
+    gc.freeze()  # as the service does after start-up: no gc pauses in loops (docs/ARCHITECTURE.md)
     realtime = False
     if args.realtime:
         # only the solve runs at real-time priority (the episode simulation around it stays normal),

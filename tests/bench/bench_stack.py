@@ -25,7 +25,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from services.demo.episode import EpisodeSpec, control_latency_us, run_episode  # noqa: E402
 from services.wbc.config import CONTROLLERS  # noqa: E402
 
-
 TRANSPORTS = ("link", "zenoh")
 
 

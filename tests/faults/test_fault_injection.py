@@ -1,7 +1,7 @@
 """Fault injection on the real stack in real time (short version of ``python -m services.faults``).
 
 Each case launches every service, lets Digit walk, injects the fault and checks what
-ARCHITECTURE.md "Failure behaviour" promises: the stack notices, by the expected
+docs/ARCHITECTURE.md "Failure behaviour" promises: the stack notices, by the expected
 mechanism, and the robot does not fall for planner, MPC and recorder faults.
 """
 

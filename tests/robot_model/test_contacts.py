@@ -26,7 +26,7 @@ def test_feet_carry_the_weight_at_rest():
     reader = ContactReader(model)
     q_des = np.asarray(rm.STAND_JOINT_Q)
     for _ in range(int(0.5 / model.opt.timestep)):
-        # stiff joint PD (FACTS sec. 8: 800-1400 Nm/rad holds a stand for a while)
+        # stiff joint PD (docs/ROBOT.md "Standing": 800-1400 Nm/rad holds a stand for a while)
         data.ctrl[:] = 1200.0 * (q_des - data.qpos[7:]) - 40.0 * data.qvel[6:]
         mujoco.mj_step(model, data)
     forces = reader.foot_forces(data)

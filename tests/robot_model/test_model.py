@@ -53,7 +53,7 @@ def test_structure_and_names(models):
 def test_mass_and_com_in_facts_range(models):
     mj_model, mj_data, pin_model, pin_data = models
     total = float(mj_model.body_subtreemass[1])
-    assert 47.0 < total < 49.0  # FACTS sec. 2: 47.925 kg
+    assert 47.0 < total < 49.0  # docs/ROBOT.md "Masses": 47.93 kg
     assert pin.computeTotalMass(pin_model) == pytest.approx(total, abs=1e-9)
     com_height = float(mj_data.subtree_com[1][2])  # stand keyframe, soles at z = 0
     assert 0.90 <= com_height <= 0.96

@@ -1,4 +1,4 @@
-"""ALIP placement (WALKING.md sec. 1) against closed-form properties of the LIP."""
+"""ALIP placement (docs/WALKING.md sec. 1) against closed-form properties of the LIP."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The standing controller holds the robot up in MuJoCo by torques alone (WALKING.md sec. 6)."""
+"""The standing controller holds the robot up in MuJoCo by torques alone (docs/WALKING.md sec. 6)."""
 
 from __future__ import annotations
 

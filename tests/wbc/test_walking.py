@@ -111,7 +111,7 @@ def test_stops_and_stands_when_commands_stop(cfg: WalkingConfig):
 
 
 def test_lockstep_runs_are_deterministic(cfg: WalkingConfig):
-    """Two lockstep runs of the same scenario give bit-identical trajectories (STYLE.md: replays)."""
+    """Two lockstep runs of the same scenario give bit-identical trajectories (docs/ARCHITECTURE.md "Lockstep")."""
     a = sc.run_scenario(sc.straight(0.3, n_steps=3), cfg)
     b = sc.run_scenario(sc.straight(0.3, n_steps=3), cfg)
     assert_not_fallen(a)
