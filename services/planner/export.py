@@ -9,8 +9,10 @@ The file holds E_ego, E_ped, E_goal and D_latent (``PlannerNet``) plus a
 
 TorchScript records where each scripted function's source came from: absolute paths of this
 checkout and of the virtual environment. A committed model must not carry one machine's
-layout, so every export is scrubbed (``scrub_machine_paths``): repository files become relative
-paths, library files ``site-packages/...``. ``--scrub FILE...`` does that to existing files.
+layout, so every export is scrubbed (``scrub_machine_paths``): in the code records, repository
+files become relative paths and library files ``site-packages/...``; the ``*.debug_pkl`` source
+tables (pickles, which this project never reads or writes) are left out, at the cost of source
+lines in TorchScript's own error messages. ``--scrub FILE...`` does that to existing files.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import argparse
 import dataclasses
 import json
 import os
-import pickle
 import site
 import sys
 import tempfile
@@ -44,25 +45,19 @@ def _machine_prefixes() -> list[tuple[str, str]]:
     return sorted(set(out), key=lambda kv: -len(kv[0]))
 
 
-def _scrub(obj: Any, prefixes: list[tuple[str, str]]) -> Any:
-    if isinstance(obj, str):
-        for prefix, repl in prefixes:
-            obj = obj.replace(prefix, repl)
-        return obj
-    if isinstance(obj, tuple):
-        return tuple(_scrub(x, prefixes) for x in obj)
-    if isinstance(obj, list):
-        return [_scrub(x, prefixes) for x in obj]
-    return obj
+def _scrub(text: str, prefixes: list[tuple[str, str]]) -> str:
+    for prefix, repl in prefixes:
+        text = text.replace(prefix, repl)
+    return text
 
 
 def scrub_machine_paths(path: str | Path) -> int:
     """Rewrite a TorchScript archive without this machine's absolute paths; returns records changed.
 
-    Source records (``code/*.py``), their debug tables (``*.debug_pkl``: pickled tuples of plain
-    strings and ints) and ``extra/meta.json`` are rewritten; tensors are copied byte for byte.
-    The archive is written with PyTorch's own writer (it aligns tensor records) and replaces the
-    file only once complete.
+    Source records (``code/*.py``) and ``extra/meta.json`` are rewritten, ``*.debug_pkl`` records
+    dropped (``torch.jit.load`` does not need them), tensors copied byte for byte. The archive is
+    written with PyTorch's own writer (it aligns tensor records) and replaces the file only once
+    complete.
     """
     path = Path(path)
     prefixes = _machine_prefixes()
@@ -72,11 +67,12 @@ def scrub_machine_paths(path: str | Path) -> int:
         out = Path(tmp) / path.name  # same basename: the archive's folder name inside the zip
         writer = torch._C.PyTorchFileWriter(str(out))
         for name in reader.get_all_records():
+            if name.endswith(".debug_pkl"):
+                changed += 1
+                continue
             data = reader.get_record(name)
             new = data
-            if name.endswith(".debug_pkl"):
-                new = pickle.dumps(_scrub(pickle.loads(data), prefixes), protocol=2)  # noqa: S301 - our own file
-            elif name.endswith((".py", ".json")):
+            if name.endswith((".py", ".json")):
                 new = _scrub(data.decode(), prefixes).encode()
             if new != data:
                 changed += 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +84,10 @@ def test_torchscript_matches_eager(tmp_path: Path) -> None:
         torch.testing.assert_close(scripted(*args), model.planner(*args), atol=1e-6, rtol=1e-6)
         assert scripted.zdim == model.cfg.zdim and scripted.sample_sigma == pytest.approx(1.3)
         assert read_meta(path)["split"] == "test"
+        # no absolute path of this checkout or its venv in the file (TorchScript records them)
+        data = path.read_bytes()
+        assert str(Path(__file__).resolve().parents[2]).encode() not in data
+        assert sys.prefix.encode() not in data and b".debug_pkl" not in data
 
 
 def write_split(root: Path, split: str = "zara1") -> None:
