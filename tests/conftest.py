@@ -17,6 +17,24 @@ if str(REPO) not in sys.path:
 from shared.transport import ENV_ROUTER, free_loopback_port, open_router  # noqa: E402
 
 
+def _load_text() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.2f} (1 min) / {five:.2f} (5 min) on {os.cpu_count()} CPUs"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed real-time test says how loaded the machine was: on this kind of 2-vCPU host a
+    1 kHz loop loses deadlines as soon as both vCPUs are busy, whatever the code does."""
+    outcome = yield
+    rep = outcome.get_result()
+    if rep.failed and item.get_closest_marker("realtime") is not None:
+        load = _load_text()
+        busy = os.getloadavg()[0] > (os.cpu_count() or 1) - 0.5
+        verdict = "the machine was too loaded for 1 kHz real time" if busy else "the machine was not overloaded"
+        rep.sections.append(("machine load (real-time test)", f"{load}: {verdict}"))
+
+
 @pytest.fixture(scope="session")
 def router_endpoint() -> str:
     """A Zenoh router in this process; subprocesses find it through $DIGITNAV_ZENOH_ROUTER."""

@@ -11,6 +11,8 @@ import pytest
 
 from services.faults.__main__ import run_fault
 
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
+
 
 @pytest.mark.parametrize(
     "service, fault, detectors",

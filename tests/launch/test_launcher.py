@@ -97,6 +97,7 @@ max_restarts = 1
     assert bye["second"] < bye["first"]
 
 
+@pytest.mark.realtime
 def test_sigstopped_service_is_reported_stalled_then_resumed(tmp_path, worker_module, router_endpoint, namespace):
     """SIGSTOP keeps the Zenoh session open (liveliness stays), but the heartbeats stop: the
     launcher publishes ``stalled:<name>`` and, after SIGCONT, ``resumed:<name>``."""

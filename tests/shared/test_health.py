@@ -55,6 +55,7 @@ class Recorder:
         return None
 
 
+@pytest.mark.realtime
 def test_stopped_service_is_reported_stalled(router_endpoint, namespace):
     seen = Recorder()
     watcher = Bus("watcher", namespace=namespace, router=router_endpoint)
@@ -80,6 +81,7 @@ def test_stopped_service_is_reported_stalled(router_endpoint, namespace):
         watcher.close()
 
 
+@pytest.mark.realtime
 def test_hung_loop_withholds_heartbeats_and_resumes(router_endpoint, namespace):
     seen = Recorder()
     watcher = Bus("watcher", namespace=namespace, router=router_endpoint)

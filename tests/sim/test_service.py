@@ -76,6 +76,7 @@ def test_bad_commands_are_rejected_counted_and_never_applied(router_endpoint: st
             assert svc.core.tick == 1
 
 
+@pytest.mark.realtime
 def test_realtime_timeout_switches_to_damping(router_endpoint: str, namespace: str) -> None:
     cfg = sim_config(mode="realtime", crowd={"scenario": ""})
     with Bus("sim", namespace=namespace) as sim_bus, Bus("wbc", namespace=namespace) as ctrl_bus:

@@ -15,7 +15,7 @@ import pytest
 
 from services.soak.__main__ import run_soak
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 
 def test_two_minute_soak_loses_nothing(tmp_path):
