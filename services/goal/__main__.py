@@ -16,6 +16,7 @@ import math
 import sys
 import time
 
+from services.goal.ids import new_goal_id
 from shared import msgs, topics
 from shared.service import Service, base_argparser
 from shared.transport import Bus, TransportError
@@ -42,11 +43,6 @@ class GoalService(Service):
 
     def step(self, tick: int, t_s: float) -> None:
         self.pub.publish(self.goal)
-
-
-def new_goal_id() -> int:
-    # Wall-clock milliseconds: increases across processes and restarts without coordination.
-    return int(time.time() * 1000) & 0xFFFFFFFF
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shared.social_planner import SocialPlanner
+from services.planner.social_planner import SocialPlanner
 
 
 @dataclasses.dataclass(frozen=True)

@@ -27,13 +27,13 @@ SAMPLE_PERIOD_S = 0.4
 FRAME_ID_STEP = 10
 
 try:  # the project's loader (strict format checks with file:line errors) when it is present
-    from shared.eth_ucy import read_trajectory_file as _shared_reader
+    from crowd_data.eth_ucy import read_trajectory_file as _shared_reader
 except ImportError:  # pragma: no cover - the shared loader ships with the repository
     _shared_reader = None
 
 
 def read_trajectories(path: str | Path) -> np.ndarray:
-    """``[N, 4]`` float array ``frame, ped, x, y`` sorted by frame (shared.eth_ucy if available)."""
+    """``[N, 4]`` float array ``frame, ped, x, y`` sorted by frame (crowd_data.eth_ucy if available)."""
     if _shared_reader is not None:
         return _shared_reader(path)
     rows = np.loadtxt(path, dtype=float, ndmin=2)

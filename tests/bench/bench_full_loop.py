@@ -26,11 +26,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from services.demo.episode import cpu_share_between  # noqa: E402
-from services.launch.launcher import Launcher  # noqa: E402
-from services.launch.spec import LaunchSettings, LaunchSpec, ServiceSpec  # noqa: E402
 from shared import msgs, topics  # noqa: E402
 from shared.transport import ENV_ROUTER, Bus, free_loopback_port  # noqa: E402
+from tools.demo.episode import cpu_share_between  # noqa: E402
+from tools.launch.launcher import Launcher  # noqa: E402
+from tools.launch.spec import LaunchSettings, LaunchSpec, ServiceSpec  # noqa: E402
 
 
 def run(seconds: float, speed: float, log_dir: Path, pin: bool = False, listen_commands: bool = False) -> dict:

@@ -29,12 +29,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from services.mpc import eval_lip  # noqa: E402
+from crowd_data.eth_ucy import SPLITS  # noqa: E402
+from crowd_data.substitution import pick_substitutions  # noqa: E402
+from offline.mpc import eval_lip  # noqa: E402
+from offline.mpc.scenes import load_test_scenes  # noqa: E402
 from services.mpc.config import load_mpc_config  # noqa: E402
 from services.mpc.core import MpcCore  # noqa: E402
-from services.mpc.scenes import load_test_scenes  # noqa: E402
-from shared.eth_ucy import SPLITS  # noqa: E402
-from shared.eth_ucy_substitution import pick_substitutions  # noqa: E402
 from shared.limits import load_limits  # noqa: E402
 from shared.loop import try_realtime  # noqa: E402
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from shared.social_planner import SocialPlanner
+from services.planner.social_planner import SocialPlanner
 
 
 def percentiles(samples_s: list[float]) -> str:

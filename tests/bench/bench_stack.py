@@ -3,7 +3,7 @@
     ./stack bench-stack [--scenario head_on] [--seed 0] [--runs 1] [--controller passivity qp]
                         [--transport link zenoh]
 
-Each run is the demo's episode (services/demo/episode.py: router, recorder, sim, wbc, mpc,
+Each run is the demo's episode (tools/demo/episode.py: router, recorder, sim, wbc, mpc,
 planner, viz, goal, in real time), same scenario and seed, laws alternating so both see the same
 machine. Printed per law: goal reached and time, CPU per process (vCPU, from the first robot pose
 to the end), state -> joint command latency (headers: WBC publish - state publish; and as the sim
@@ -22,8 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from services.demo.episode import EpisodeSpec, control_latency_us, run_episode  # noqa: E402
 from services.wbc.config import CONTROLLERS  # noqa: E402
+from tools.demo.episode import EpisodeSpec, control_latency_us, run_episode  # noqa: E402
 
 TRANSPORTS = ("link", "zenoh")
 

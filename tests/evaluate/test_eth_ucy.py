@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.demo.episode import EpisodeSpec, build_launch
-from services.evaluate import __main__ as evaluate
-from services.evaluate.eth_ucy import dataset_scenes, episode_spec, substitution_episodes, time_limit_s
-from services.evaluate.report import closest_pair, collision_onsets, eth_ucy_report
 from services.sim.config import SimConfig
 from services.sim.core import SimCore
 from shared.config import from_dict
 from shared.service import overrides_from
+from tools.demo.episode import EpisodeSpec, build_launch
+from tools.evaluate import __main__ as evaluate
+from tools.evaluate.eth_ucy import dataset_scenes, episode_spec, substitution_episodes, time_limit_s
+from tools.evaluate.report import closest_pair, collision_onsets, eth_ucy_report
 
 WALKER = 7  # the only eligible person: 20 annotations, 0.5 m per step along +x then +y
 
@@ -150,8 +150,8 @@ def test_contact_onsets_say_who_closed_the_gap(tmp_path: Path) -> None:
 
 
 def test_demo_replace_ped_builds_the_same_substitution(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from services.demo.__main__ import main as demo_main
-    from services.demo.__main__ import substituted
+    from tools.demo.__main__ import main as demo_main
+    from tools.demo.__main__ import substituted
 
     path = write_root(tmp_path)
     (ep,) = substitution_episodes(tmp_path, 5, ["eth"])

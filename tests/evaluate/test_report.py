@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from services.evaluate.report import aggregate, summary_table
+from tools.evaluate.report import aggregate, summary_table
 
 
 def row(planner, scenario, success, falls=0, collisions=0, ttg=10.0, dtheta=0.1):

@@ -1,4 +1,4 @@
-"""Fault injection on the real stack in real time (short version of ``python -m services.faults``).
+"""Fault injection on the real stack in real time (short version of ``python -m tools.faults``).
 
 Each case launches every service, lets Digit walk, injects the fault and checks what
 docs/ARCHITECTURE.md "Failure behaviour" promises: the stack notices, by the expected
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from services.faults.__main__ import run_fault
+from tools.faults.__main__ import run_fault
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 

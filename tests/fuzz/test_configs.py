@@ -21,12 +21,12 @@ PathT = tuple[str | int, ...]
 
 
 def targets() -> list[tuple[str, type, Path]]:
-    from services.launch.spec import LaunchSpec
     from services.mpc.config import MpcConfig
     from services.planner.service import PlannerServiceConfig
     from services.recorder.config import RecorderConfig
     from services.sim.config import SimConfig
     from services.wbc.service import WbcConfig
+    from tools.launch.spec import LaunchSpec
 
     return [
         ("SimConfig", SimConfig, REPO / "services/sim/config.toml"),
@@ -34,7 +34,7 @@ def targets() -> list[tuple[str, type, Path]]:
         ("MpcConfig", MpcConfig, REPO / "services/mpc/config.toml"),
         ("PlannerServiceConfig", PlannerServiceConfig, REPO / "services/planner/config.toml"),
         ("RecorderConfig", RecorderConfig, REPO / "services/recorder/config.toml"),
-        ("LaunchSpec", LaunchSpec, REPO / "services/demo/stack.toml"),
+        ("LaunchSpec", LaunchSpec, REPO / "tools/demo/stack.toml"),
     ]
 
 

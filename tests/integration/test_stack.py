@@ -15,11 +15,11 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from services.demo.episode import EpisodeSpec, build_launch, free_port, run_episode
-from services.goal.__main__ import new_goal_id
-from services.launch.launcher import Launcher
+from services.goal.ids import new_goal_id
 from shared import msgs, topics
 from shared.transport import ENV_ROUTER, Bus
+from tools.demo.episode import EpisodeSpec, build_launch, free_port, run_episode
+from tools.launch.launcher import Launcher
 
 pytestmark = pytest.mark.slow
 

@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.latency.analysis import Analyzer, Observation
-from services.latency.config import ChainConfig, LatencyConfig, parse_chain
 from services.recorder.config import RecorderConfig
 from services.recorder.writer import LogWriter
 from shared import msgs, topics
 from shared.transport import Bus
 from tests.recorder.util import REPO, wait_subscribed
+from tools.latency.analysis import Analyzer, Observation
+from tools.latency.config import ChainConfig, LatencyConfig, parse_chain
 
 T0 = 10_000_000_000
 US = 1000
@@ -77,7 +77,7 @@ def synthetic_log(tmp_path: Path) -> Path:
 
 def run_cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "services.latency", *args],
+        [sys.executable, "-m", "tools.latency", *args],
         cwd=REPO,
         env=dict(os.environ, PYTHONPATH=str(REPO)),
         capture_output=True,
@@ -153,7 +153,7 @@ def test_bad_chain_is_usage_error(tmp_path: Path) -> None:
 
 def test_live_capture(router_endpoint: str, namespace: str, tmp_path: Path) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "services.latency", "--live", "--namespace", namespace, "--duration", "2.5",
+        [sys.executable, "-m", "tools.latency", "--live", "--namespace", namespace, "--duration", "2.5",
          "--json", "--png", str(tmp_path / "live.png")],
         cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True,

@@ -10,11 +10,11 @@ import time
 
 import pytest
 
-from services.launch.launcher import Launcher
-from services.launch.spec import load_launch
 from shared import topics
 from shared.config import ConfigError
 from shared.transport import Bus
+from tools.launch.launcher import Launcher
+from tools.launch.spec import load_launch
 
 WORKER = textwrap.dedent(
     """
@@ -192,7 +192,7 @@ def test_cli_runs_for_a_duration(tmp_path, worker_module, router_endpoint, names
         [
             sys.executable,
             "-m",
-            "services.launch",
+            "tools.launch",
             str(path),
             "--duration",
             "1.5",

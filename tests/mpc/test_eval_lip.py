@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from services.mpc import eval_lip
+from offline.mpc import eval_lip
+from offline.mpc.scenes import STEP_S, Scene, Track
 from services.mpc.config import load_mpc_config
 from services.mpc.core import MpcCore
-from services.mpc.scenes import STEP_S, Scene, Track
 from shared.limits import load_limits
 
 

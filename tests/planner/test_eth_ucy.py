@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared.eth_ucy import DatasetFormatError, load_file, load_split, read_trajectory_file
+from crowd_data.eth_ucy import DatasetFormatError, load_file, load_split, read_trajectory_file
 
 
 def write_rows(path: Path, rows: list[tuple[float, float, float, float]]) -> Path:

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from services.planner.baselines import constant_velocity, constant_velocity_sampled_feasible, goal_directed
-from services.planner.evaluate import main as evaluate_main
-from services.planner.export import export_planner
-from services.planner.metrics import robustness
-from services.planner.model import ModelConfig, SocialCVAE
+from offline.planner.baselines import constant_velocity, constant_velocity_sampled_feasible, goal_directed
+from offline.planner.evaluate import main as evaluate_main
+from offline.planner.export import export_planner
+from offline.planner.metrics import robustness
+from offline.planner.model import ModelConfig, SocialCVAE
+from services.planner.stl import biped_specs
 from shared.limits import load_limits
-from shared.stl import biped_specs
 from tests.planner.test_model import write_split
 
 torch.set_num_threads(1)

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from services.planner.export import MAX_FILE_BYTES, export_planner, model_from_checkpoint, read_meta
-from services.planner.metrics import robustness
-from services.planner.model import ModelConfig, SocialCVAE
-from services.planner.train import TrainConfig, train
+from offline.planner.export import MAX_FILE_BYTES, export_planner, model_from_checkpoint, read_meta
+from offline.planner.metrics import robustness
+from offline.planner.model import ModelConfig, SocialCVAE
+from offline.planner.train import TrainConfig, train
+from services.planner.stl import biped_specs
 from shared.limits import load_limits
-from shared.stl import biped_specs
 
 torch.set_num_threads(1)
 SMALL = ModelConfig(

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from services.planner.export import export_planner
-from services.planner.model import ModelConfig, SocialCVAE
+from offline.planner.export import export_planner
+from offline.planner.model import ModelConfig, SocialCVAE
 from services.planner.service_core import PlannerCore, PlannerCoreConfig
 from shared.limits import load_limits
 

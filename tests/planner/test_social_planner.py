@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from services.planner.export import export_planner
-from services.planner.model import ModelConfig, SocialCVAE
+from offline.planner.export import export_planner
+from offline.planner.model import ModelConfig, SocialCVAE
+from services.planner.social_planner import SocialPlanner
 from shared.limits import load_limits
-from shared.social_planner import SocialPlanner
 
 torch.set_num_threads(1)
 MODELS = Path(__file__).resolve().parents[2] / "services" / "planner" / "models"

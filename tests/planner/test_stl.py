@@ -7,8 +7,7 @@ import math
 import pytest
 import torch
 
-from shared.limits import load_limits
-from shared.stl import (
+from services.planner.stl import (
     Always,
     And,
     Eventually,
@@ -20,6 +19,7 @@ from shared.stl import (
     reference_heading,
     stl_losses,
 )
+from shared.limits import load_limits
 
 S = {"x": torch.tensor([1.0, 3.0, 2.0, 5.0]), "y": torch.tensor([0.0, -1.0, 4.0, 1.0])}
 

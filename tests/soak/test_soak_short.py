@@ -1,4 +1,4 @@
-"""Two-minute soak of the full stack in real time (the CI version of ``python -m services.soak``):
+"""Two-minute soak of the full stack in real time (the CI version of ``python -m tools.soak``):
 every message published on a BLOCK-class topic is in the MCAP, DROP-class control traffic loses at
 most a stall's worth, and memory stays flat.
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import pytest
 
-from services.soak.__main__ import run_soak
+from tools.soak.__main__ import run_soak
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 

@@ -1,0 +1,1 @@
+"""Offline MPC evaluation: the LIP walker replacing an ETH/UCY pedestrian (paper Fig. 4b)."""

@@ -1,0 +1,1 @@
+"""Offline planner work: the CVAE model, training, export to TorchScript, evaluation, baselines."""

@@ -1,0 +1,170 @@
+"""Scenario evaluation: many lockstep episodes of the whole stack, both planners, same seeds.
+
+    python -m tools.evaluate [--scenarios head_on,crossing,...] [--planners stl,nostl]
+                                [--seeds 5] [--workers 2] [--time-limit 60] [--out logs/eval-...]
+    python -m tools.evaluate --dataset $ETH_UCY [--splits eth,hotel,...]
+                                [--episodes 2] [--planners stl,nostl] [--workers 2] [--time-limit 60]
+
+Every (scenario, seed) runs once per planner, so the planners face the same episodes.
+Episodes run in parallel worker processes (each one launches its own stack on its own
+router port and namespace). Writes ``results.jsonl`` (one line per episode), ``summary.md``
+(the table, metric definitions in the README) and ``fig4cd.png`` (CoM trajectory,
+commanded velocity and heading change, STL vs no-STL, paper Fig. 4c/d style).
+
+``--dataset``: ETH/UCY substitution episodes instead (paper Sec. IV-C, tools/evaluate/eth_ucy.py):
+Digit replaces one pedestrian of a test recording (start and goal from that person's track,
+the person removed from the replay), ``--episodes`` people per split, each episode once per
+planner; ``--time-limit`` caps the per-episode limit. Writes ``results.jsonl``, ``eth_ucy.md``
+and ``fig4cd_eth_ucy.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from services.sim.scenario import list_scenarios
+from tools.demo.episode import EpisodeSpec
+from tools.evaluate.eth_ucy import episode_spec, substitution_episodes
+from tools.evaluate.report import closest_pair, eth_ucy_report, summary_table, write_figures
+from tools.evaluate.runner import run_job
+from tools.launch.launcher import die_with_parent
+
+
+def main(argv: list[str] | None = None) -> int:
+    default_scenarios = [s for s in list_scenarios() if s != "ci_short"]
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenarios", default=",".join(default_scenarios))
+    ap.add_argument("--planners", default="stl,nostl")
+    ap.add_argument(
+        "--planner-split",
+        default=None,
+        help="planner model <split>_<planner>.pt (default zara1; with an ETH/UCY root: each split's own)",
+    )
+    ap.add_argument("--seeds", type=int, default=5, help="episodes per scenario and planner")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--time-limit",
+        type=float,
+        default=60.0,
+        help="simulation seconds per episode (with --dataset: the cap of the per-episode limit)",
+    )
+    ap.add_argument(
+        "--dataset",
+        default="",
+        help="ETH/UCY root (or one trajectory file): substitution episodes, Digit replaces one pedestrian",
+    )
+    ap.add_argument(
+        "--episodes",
+        "--episodes-per-split",
+        "--episodes-per-scene",
+        type=int,
+        default=2,
+        help="with --dataset: substituted people per split (per file when --dataset is a file)",
+    )
+    ap.add_argument("--splits", default="", help="with --dataset: comma-separated splits (default all five)")
+    ap.add_argument("--seed", type=int, default=0, help="with --dataset: seed of the choice of people")
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    planners = [p for p in args.planners.split(",") if p]
+    out = args.out or Path("logs") / f"eval-{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.dataset:
+        try:
+            episodes = substitution_episodes(
+                args.dataset,
+                args.episodes,
+                [s for s in args.splits.split(",") if s] or None,
+                seed=args.seed,
+                cap_s=args.time_limit,
+            )
+        except (OSError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if not episodes:
+            print(f"error: no eligible pedestrian in {args.dataset}", file=sys.stderr)
+            return 2
+        root = Path(args.dataset).is_dir()
+        jobs = []
+        for ep in episodes:
+            for planner in planners:
+                split = args.planner_split or (ep.split if root else "zara1")
+                spec = episode_spec(ep, planner, split, wall_timeout_s=max(300.0, 10.0 * ep.time_limit_s))
+                if not spec.model_path().is_file():
+                    print(f"error: planner model not found: {spec.model_path()}", file=sys.stderr)
+                    return 2
+                jobs.append((spec, str(out / f"{ep.name}-{planner}"), ep.meta()))
+        out.mkdir(parents=True, exist_ok=True)
+        results = _run(jobs, out, args.workers)
+        text = eth_ucy_report(results)
+        (out / "eth_ucy.md").write_text(text)
+        figs = write_figures(out, results, name="fig4cd_eth_ucy.png", choose=closest_pair)
+        print(text)
+        print(f"results: {out / 'results.jsonl'}; figures: {', '.join(str(f) for f in figs)}")
+        return 0
+    scenarios = [s for s in args.scenarios.split(",") if s]
+    unknown = [s for s in scenarios if s not in list_scenarios() and not Path(s).is_file()]
+    if unknown:
+        print(f"error: unknown scenarios {unknown}; shipped: {list_scenarios()}", file=sys.stderr)
+        return 2
+    jobs = []
+    for scen in scenarios:
+        for seed in range(args.seeds):
+            for planner in planners:
+                spec = EpisodeSpec(
+                    scenario=scen,
+                    planner=planner,
+                    planner_split=args.planner_split or "zara1",
+                    mode="lockstep",
+                    time_limit_s=args.time_limit,
+                    seed=seed,
+                )
+                if not spec.model_path().is_file():
+                    print(f"error: planner model not found: {spec.model_path()}", file=sys.stderr)
+                    return 2
+                jobs.append((spec, str(out / f"{Path(scen).stem}-{planner}-s{seed}")))
+    out.mkdir(parents=True, exist_ok=True)
+    results = _run(jobs, out, args.workers)
+    table = summary_table(results)
+    (out / "summary.md").write_text(table)
+    figs = write_figures(out, results)
+    print(table)
+    print(f"results: {out / 'results.jsonl'}; figures: {', '.join(str(f) for f in figs)}")
+    return 0
+
+
+def _run(jobs: list[tuple], out: Path, workers: int) -> list[dict]:
+    """All episodes in ``workers`` processes, one progress bar; results.jsonl written as they finish."""
+    results: list[dict] = []
+    ctx = mp.get_context("spawn")
+    with (
+        # workers (and through their launchers every stack) die with this process, even by SIGKILL
+        cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=die_with_parent) as pool,
+        (out / "results.jsonl").open("w") as fh,
+    ):
+        futures = {pool.submit(run_job, job): job for job in jobs}
+        bar = tqdm(cf.as_completed(futures), total=len(futures), desc="episodes", unit="ep")
+        for fut in bar:
+            try:
+                r = fut.result()
+            except Exception as exc:  # noqa: BLE001 - one broken episode must not lose the others
+                job = futures[fut]
+                r = {"error": f"{type(exc).__name__}: {exc}", "success": False, "planner": job[0].planner}
+                if len(job) > 2:
+                    r.update(job[2])
+            results.append(r)
+            fh.write(json.dumps(r, default=float) + "\n")
+            fh.flush()
+            ok = sum(1 for x in results if x.get("success"))
+            bar.set_postfix(success=f"{ok}/{len(results)}")
+    return results
+
+
+if __name__ == "__main__":
+    sys.exit(main())
