@@ -1,1 +1,2 @@
-"""The runtime layer every service imports: messages, topics, transport, the low-level link, loop, service lifecycle, health, config, limits, MCAP I/O."""
+"""The runtime layer every service imports: messages, topics, transport, the low-level link,
+loop, service lifecycle, health, config, limits, MCAP I/O."""
