@@ -30,12 +30,12 @@ from pathlib import Path
 from typing import IO
 
 import zstandard
-from google.protobuf.descriptor import FileDescriptor
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from google.protobuf.message import DecodeError, Message
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Schema
+from mcap_protobuf.schema import build_file_descriptor_set
 
 from shared import msgs
 from shared.msgs.header_pb2 import Header
@@ -57,20 +57,8 @@ class McapReadError(ValueError):
 # schemas
 # ---------------------------------------------------------------------------
 def file_descriptor_set(cls: type[Message]) -> FileDescriptorSet:
-    """The .proto file of ``cls`` and all its imports, dependencies first."""
-    fds = FileDescriptorSet()
-    seen: set[str] = set()
-
-    def add(fd: FileDescriptor) -> None:
-        if fd.name in seen:
-            return
-        seen.add(fd.name)
-        for dep in fd.dependencies:
-            add(dep)
-        fd.CopyToProto(fds.file.add())
-
-    add(cls.DESCRIPTOR.file)
-    return fds
+    """The .proto file of ``cls`` and all its imports, dependencies first (mcap_protobuf's builder)."""
+    return build_file_descriptor_set(cls)
 
 
 _SCHEMA_CACHE: dict[str, bytes] = {}

@@ -89,7 +89,7 @@ class MpcService(Service):
     def configure(self) -> None:
         self.gait = self.bus.latest(topics.GAIT, validate=self._wake_on_gait)
         self.path = self.bus.latest(topics.PATH, validate=self._valid_path)
-        self.crowd = self.bus.latest(topics.CROWD, validate=self._valid_crowd)
+        self.crowd = self.bus.latest(topics.CROWD, validate=msgs.crowd_is_consistent)
         self.goal = self.bus.latest(topics.GOAL)
         self.step_pub = self.bus.publisher(topics.STEP_COMMAND)
 
@@ -103,11 +103,6 @@ class MpcService(Service):
     @staticmethod
     def _valid_path(p: msgs.Path) -> bool:
         return 0 < len(p.x_m) == len(p.y_m) and p.dt_s > 0
-
-    @staticmethod
-    def _valid_crowd(c: msgs.CrowdState) -> bool:
-        n = len(c.x_m)
-        return len(c.y_m) == n and len(c.vx_mps) == n and len(c.vy_mps) == n
 
     # -- loop ---------------------------------------------------------------------
     def serve(self) -> None:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from services.planner.service import DEFAULT_CONFIG, PlannerService, PlannerServiceConfig
+from services.planner.config import DEFAULT_CONFIG, PlannerServiceConfig
+from services.planner.service import PlannerService
 from shared.service import run_service
 
 if __name__ == "__main__":

@@ -23,22 +23,19 @@ lags by half a window, which is compensated with the mean velocity over the same
 from __future__ import annotations
 
 import collections
-import dataclasses
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from services.planner.config import PlannerServiceConfig
 from services.planner.service_core import PlannerCore, PlannerCoreConfig
 from shared import msgs, topics
 from shared.limits import load_limits
 from shared.service import Service
 from shared.transport import Bus
 
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
 HISTORY_LEN = 8
 
 
@@ -56,21 +53,6 @@ def sway_free_position(samples: np.ndarray, t_now_s: float, window_s: float) -> 
     mean = recent.mean(axis=0)
     lag_s = t_now_s - mean[0]
     return mean[1:3] + lag_s * mean[3:5]
-
-
-@dataclasses.dataclass(frozen=True)
-class PlannerServiceConfig:
-    model_path: str = "services/planner/models/zara1_stl.pt"
-    num_samples: int = 20
-    seed: int = 0
-    max_neighbours: int = 64
-    pose_timeout_s: float = 0.5
-    crowd_timeout_s: float = 0.5
-    forget_person_after_s: float = 1.2
-
-    def resolved_model(self) -> Path:
-        p = Path(self.model_path)
-        return p if p.is_absolute() else REPO / p
 
 
 class PlannerService(Service):
@@ -111,7 +93,7 @@ class PlannerService(Service):
         )
         self._model_name = model.name
         self.pose = self.bus.latest(topics.BASE_POSE, validate=self._on_pose)
-        self.crowd = self.bus.latest(topics.CROWD, validate=self._valid_crowd)
+        self.crowd = self.bus.latest(topics.CROWD, validate=msgs.crowd_is_consistent)
         self.goal = self.bus.latest(topics.GOAL)
         self.path_pub = self.bus.publisher(topics.PATH)
 
@@ -129,11 +111,6 @@ class PlannerService(Service):
             self._tick_time_s = t
             self._wake.set()
         return True
-
-    @staticmethod
-    def _valid_crowd(c: msgs.CrowdState) -> bool:
-        n = len(c.x_m)
-        return len(c.y_m) == n and len(c.id) == n
 
     def serve(self) -> None:
         while not self.stopping:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from services.wbc.service import DEFAULT_CONFIG, WbcConfig, WbcService
+from services.wbc.config import DEFAULT_CONFIG, WbcConfig
+from services.wbc.service import WbcService
 from shared.service import run_service
 
 if __name__ == "__main__":

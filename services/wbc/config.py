@@ -1,16 +1,34 @@
-"""Walking-controller configuration (one dataclass tree; defaults = the values the suite passes with).
+"""WBC configuration, the one home of every dataclass ``services/wbc/config.toml`` loads into.
 
-Gains and weights: docs/WALKING.md sec. 1-4 (the section is named where a value is set).
+``WbcConfig`` = service settings + the walking controller (``WalkingConfig``: one dataclass tree;
+defaults = the values the walking suite passes with) + the low-level link. Gains and weights:
+docs/WALKING.md sec. 1-4 (the section is named where a value is set). The step time and the
+pendulum height default to shared/limits.toml, which the MPC and the planner read too.
 """
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass, field
+from pathlib import Path
+
+from services.wbc.rt_guard import RtGuardConfig
+from shared.limits import LocomotionLimits, load_limits
+from shared.lowlevel import LinkConfig
+
+DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
+
+
+@functools.cache
+def _limits() -> LocomotionLimits:
+    return load_limits()
 
 
 @dataclass(frozen=True)
 class GaitConfig:
-    step_time_s: float = 0.4  # paper / docs/WALKING.md sec. 1
+    #: one step T: shared/limits.toml step_time_s, the MPC's step and the planner's waypoint spacing
+    step_time_s: float = field(default_factory=lambda: _limits().step_time_s)
     #: commanded lateral step width W (m). The paper uses 0.4 m; see STATUS.md for the comparison.
     step_width_m: float = 0.40
     #: touchdown rule (docs/WALKING.md sec. 4): switch when s >= min_switch_phase and swing Fz > threshold, or at s >= 1
@@ -36,7 +54,9 @@ class GaitConfig:
 
 @dataclass(frozen=True)
 class AlipConfig:
-    com_height_m: float = 0.90  # H, the CoM height the QP holds (stand keyframe: 0.913 m)
+    #: H, the CoM height the laws hold (stand keyframe: 0.913 m): shared/limits.toml
+    #: lip_com_height_m, the MPC's LIP height, so the step planner predicts these dynamics
+    com_height_m: float = field(default_factory=lambda: _limits().lip_com_height_m)
     gravity_mps2: float = 9.81
     #: docs/WALKING.md sec. 1: commanding an average speed needs Ly_des scaled by (lT/2)coth(lT/2) = 1.134
     average_speed_scaling: bool = True
@@ -193,3 +213,45 @@ class WalkingConfig:
             raise ValueError(
                 "walking.alip: need 0 <= turn_full_below_mps < turn_max_speed_mps and 0 < turn_ratio_at_max_speed <= 1"
             )
+
+
+@dataclass(frozen=True)
+class WbcServiceSettings:
+    #: and at every touchdown. 25 Hz: the MPC re-plans at 10 Hz and at touchdowns; every message
+    #: costs its four subscribers ~0.15 ms of CPU each on this machine kind
+    gait_status_rate_hz: float = 25.0
+    step_command_timeout_s: float = 1.0
+    budget_us: float = 600.0  # per-tick compute budget counted as a miss when exceeded
+    stop_forward_min_mps: float = 0.05  # STOP commands are forwarded while the MPC plans faster than this
+    # Real time only (--realtime): a state older than this when its callback starts is skipped
+    # (counted): after a stall (this VM's host deschedules a vCPU for 25-180 ms) Zenoh delivers the
+    # backlog in order, and computing ~0.5 ms of control for each stale state, each answer too late
+    # for its tick, stretched a 50 ms outage by another 25 ms of late commands. 0 = off (needed
+    # when sim and WBC do not share CLOCK_MONOTONIC, i.e. run on different hosts).
+    max_state_age_s: float = 0.002
+    #: real time only: hold step commands back (the robot stops and stands) while too many states
+    #: arrive stale (services/wbc/rt_guard.py)
+    rt_guard: RtGuardConfig = RtGuardConfig()
+    #: ... and stand this long after the guard trips (two steps in place, instead of the 2 s
+    #: command timeout: single support is what a 20-50 ms torque outage knocks over)
+    rt_stand_after_s: float = 0.7
+
+    def validate(self) -> None:
+        positive = ("gait_status_rate_hz", "step_command_timeout_s", "budget_us")
+        non_negative = ("stop_forward_min_mps", "max_state_age_s", "rt_stand_after_s")
+        for key in positive:
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0.0):  # a rate of 0 divided by zero at start-up
+                raise ValueError(f"service.{key}: expected a finite number > 0, got {v}")
+        for key in non_negative:
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"service.{key}: expected a finite number >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class WbcConfig:
+    service: WbcServiceSettings = WbcServiceSettings()
+    walking: WalkingConfig = WalkingConfig()
+    #: state/robot in and cmd/joint out over the low-level link (shared/lowlevel.py) instead of Zenoh
+    link: LinkConfig = LinkConfig()

@@ -26,67 +26,20 @@ The ALIP height comes from shared/limits.toml ``lip_com_height_m``, the MPC's LI
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 
 import robot_model as rm
-from services.wbc.config import WalkingConfig
+from services.wbc.config import WbcConfig
 from services.wbc.controller import WalkingController
 from services.wbc.gait import GaitMode as CtrlMode
-from services.wbc.rt_guard import RtGuard, RtGuardConfig
+from services.wbc.rt_guard import RtGuard
 from shared import msgs, topics
-from shared.limits import load_limits
-from shared.lowlevel import LinkConfig, LowLevelLink
+from shared.lowlevel import LowLevelLink
 from shared.service import Service
 from shared.transport import Bus
-
-DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
-
-
-@dataclasses.dataclass(frozen=True)
-class WbcServiceSettings:
-    #: and at every touchdown. 25 Hz: the MPC re-plans at 10 Hz and at touchdowns; every message
-    #: costs its four subscribers ~0.15 ms of CPU each on this machine kind
-    gait_status_rate_hz: float = 25.0
-    step_command_timeout_s: float = 1.0
-    budget_us: float = 600.0  # per-tick compute budget counted as a miss when exceeded
-    stop_forward_min_mps: float = 0.05  # STOP commands are forwarded while the MPC plans faster than this
-    # Real time only (--realtime): a state older than this when its callback starts is skipped
-    # (counted): after a stall (this VM's host deschedules a vCPU for 25-180 ms) Zenoh delivers the
-    # backlog in order, and computing ~0.5 ms of control for each stale state, each answer too late
-    # for its tick, stretched a 50 ms outage by another 25 ms of late commands. 0 = off (needed
-    # when sim and WBC do not share CLOCK_MONOTONIC, i.e. run on different hosts).
-    max_state_age_s: float = 0.002
-    #: real time only: hold step commands back (the robot stops and stands) while too many states
-    #: arrive stale (services/wbc/rt_guard.py)
-    rt_guard: RtGuardConfig = RtGuardConfig()
-    #: ... and stand this long after the guard trips (two steps in place, instead of the 2 s
-    #: command timeout: single support is what a 20-50 ms torque outage knocks over)
-    rt_stand_after_s: float = 0.7
-
-    def validate(self) -> None:
-        positive = ("gait_status_rate_hz", "step_command_timeout_s", "budget_us")
-        non_negative = ("stop_forward_min_mps", "max_state_age_s", "rt_stand_after_s")
-        for key in positive:
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v > 0.0):  # a rate of 0 divided by zero at start-up
-                raise ValueError(f"service.{key}: expected a finite number > 0, got {v}")
-        for key in non_negative:
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"service.{key}: expected a finite number >= 0, got {v}")
-
-
-@dataclasses.dataclass(frozen=True)
-class WbcConfig:
-    service: WbcServiceSettings = WbcServiceSettings()
-    walking: WalkingConfig = WalkingConfig()
-    #: state/robot in and cmd/joint out over the low-level link (shared/lowlevel.py) instead of Zenoh
-    link: LinkConfig = LinkConfig()
 
 
 def controller_command(
@@ -111,12 +64,6 @@ def controller_command(
     return "step_commands_at_rest", None
 
 
-def with_shared_lip_height(walking: WalkingConfig) -> WalkingConfig:
-    """The walking config with the ALIP height from shared/limits.toml (the MPC's LIP height)."""
-    height = load_limits().lip_com_height_m
-    return dataclasses.replace(walking, alip=dataclasses.replace(walking.alip, com_height_m=height))
-
-
 class WbcService(Service):
     name = "wbc"
 
@@ -124,7 +71,7 @@ class WbcService(Service):
         super().__init__(bus, None, budget_s=config.service.budget_us * 1e-6, realtime=realtime)
         self.stats.nominal_ns = 1_000_000  # state arrives at 1 kHz
         self.config = config
-        self.controller = WalkingController(with_shared_lip_height(config.walking))
+        self.controller = WalkingController(config.walking)
         self._link: LowLevelLink | None = None
 
     def configure(self) -> None:

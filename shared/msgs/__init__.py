@@ -56,6 +56,15 @@ def message_type(full_name: str) -> type[Message]:
     return MESSAGE_TYPES[full_name]
 
 
+def crowd_is_consistent(c: CrowdState) -> bool:
+    """Every per-pedestrian field has one entry per pedestrian (``radius_m`` may be empty: the
+    default radius). The one shape rule every CrowdState consumer applies."""
+    n = len(c.id)
+    return (
+        len(c.x_m) == n and len(c.y_m) == n and len(c.vx_mps) == n and len(c.vy_mps) == n and len(c.radius_m) in (0, n)
+    )
+
+
 def has_header(cls: type[Message]) -> bool:
     field = cls.DESCRIPTOR.fields_by_number.get(1)
     return field is not None and field.message_type is not None and field.message_type.full_name == "digitnav.Header"
@@ -67,6 +76,7 @@ __all__ = [
     "Batch",
     "Clock",
     "Counter",
+    "crowd_is_consistent",
     "CrowdState",
     "Diagnostics",
     "Event",

@@ -22,10 +22,10 @@ PathT = tuple[str | int, ...]
 
 def targets() -> list[tuple[str, type, Path]]:
     from services.mpc.config import MpcConfig
-    from services.planner.service import PlannerServiceConfig
+    from services.planner.config import PlannerServiceConfig
     from services.recorder.config import RecorderConfig
     from services.sim.config import SimConfig
-    from services.wbc.service import WbcConfig
+    from services.wbc.config import WbcConfig
     from tools.launch.spec import LaunchSpec
 
     return [

@@ -13,7 +13,7 @@ from services.mpc.core import MpcCore
 from services.planner.service import sway_free_position
 from services.wbc.alip import average_speed_factor
 from services.wbc.config import WalkingConfig
-from services.wbc.service import controller_command, with_shared_lip_height
+from services.wbc.service import controller_command
 from shared import msgs
 from shared.limits import load_limits
 
@@ -61,10 +61,11 @@ def test_step_command_meaning_for_the_walking_controller():
     assert controller_command(_cmd(stop, 0.02, 0.2, 5), 4, factor, 0.05)[1] is None
 
 
-def test_one_lip_height_for_mpc_and_wbc():
-    walking = with_shared_lip_height(WalkingConfig())
+def test_one_lip_height_and_step_time_for_mpc_and_wbc():
+    walking = WalkingConfig()  # the defaults come from shared/limits.toml, as the MPC's do
     mpc = MpcCore(LIMITS, load_mpc_config())
     assert walking.alip.com_height_m == LIMITS.lip_com_height_m
+    assert walking.gait.step_time_s == LIMITS.step_time_s == mpc.T
     assert mpc.model.com_height_m == LIMITS.lip_com_height_m
     # the same touchdown/average speed factor on both sides of the step command
     lam = math.sqrt(walking.alip.gravity_mps2 / walking.alip.com_height_m)

@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from services.planner.service import PlannerService, PlannerServiceConfig
+from services.planner.config import PlannerServiceConfig
+from services.planner.service import PlannerService
 from shared import msgs, topics
 from shared.limits import load_limits
 from shared.transport import Bus

@@ -47,3 +47,21 @@ def test_no_pickle_anywhere_in_the_code():
         if "import pickle" in text or "pickle.load" in text:
             offenders.append(str(p))
     assert offenders == []
+
+
+def test_one_crowd_shape_rule_for_every_consumer():
+    from services.mpc.service import MpcService
+    from services.planner.service import PlannerService
+
+    ok = msgs.CrowdState(id=[1, 2], x_m=[0.0, 1.0], y_m=[0.0, 1.0], vx_mps=[0.0, 0.1], vy_mps=[0.0, 0.0])
+    assert msgs.crowd_is_consistent(ok)
+    ok.radius_m.extend([0.25, 0.3])
+    assert msgs.crowd_is_consistent(ok)
+    for field, extra in (("id", 9), ("x_m", 2.0), ("y_m", 2.0), ("vx_mps", 0.5), ("vy_mps", 0.5), ("radius_m", 0.2)):
+        bad = msgs.CrowdState()
+        bad.CopyFrom(ok)
+        getattr(bad, field).append(extra)  # one pedestrian too many in one field: an attacker's favourite
+        assert not msgs.crowd_is_consistent(bad), field
+    # the services apply this rule, not one of their own
+    for cls in (MpcService, PlannerService):
+        assert not hasattr(cls, "_valid_crowd"), cls

@@ -185,6 +185,21 @@ def test_schema_of_parses_encodings():
     assert schema_of("application/protobuf") is None
 
 
+def _settled(read, quiet_s: float = 0.3, timeout_s: float = 5.0) -> int:
+    """``read()`` once it has not changed for ``quiet_s`` (or at ``timeout_s``)."""
+    last, since = read(), time.monotonic()
+    end = since + timeout_s
+    while time.monotonic() < end:
+        time.sleep(0.02)
+        now = read()
+        if now != last:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            break
+    return last
+
+
+@pytest.mark.realtime
 def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint, namespace):
     """A BLOCK-class put waits while a subscriber's link is congested (Zenoh closes the link after
     5 s): from a 1 kHz loop that is a stalled robot. A deferred publisher hands the payload to the
@@ -213,16 +228,21 @@ def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint,
         msg = msgs.CrowdState(id=range(k), x_m=[1.0] * k, y_m=[2.0] * k, vx_mps=[0.1] * k, vy_mps=[0.2] * k)
         msg.radius_m.extend([0.3] * k)
         assert wait_for(lambda: (pub.publish(msg), received())[1] > 0, 5)  # matched
-        # puts before the route existed went nowhere: settle, and count them out of the balance
+        # puts before the route existed went nowhere: count them out of the balance. The sender
+        # thread counts a put after it returns, so flush first; then wait until the subscriber's
+        # count stops moving (a loaded machine delivers the tail late)
+        assert bus.sender.flush(5.0)
         sent0 = pub.sent
-        wait_for(lambda: received() == sent0, 2)
-        before_match = sent0 - received()
-        assert 0 <= before_match < sent0
+        got = _settled(received)
+        before_match = sent0 - got
+        assert 0 <= before_match < sent0, (sent0, got)
         os.kill(proc.pid, signal.SIGSTOP)
-        n = 6000
+        # more than the sender's queue (4096) on top of what the links buffer (~2000 here, with
+        # 4 MiB socket buffers): 6000 left the queue just short of full in 1 of 6 loaded runs
+        n = 10_000
         for _ in range(n):
             pub.publish(msg)  # returns at once: the sender, not this loop, waits on the link
-        assert pub.deferred_dropped > 0  # the sender was stuck on the stopped subscriber's link
+        assert pub.deferred_dropped > 0, (pub.sent, len(bus.sender._items))  # the sender was stuck
         assert pub.sent + len(bus.sender._items) + pub.deferred_dropped <= n + 100
         os.kill(proc.pid, signal.SIGCONT)
         assert bus.sender.flush(10.0)

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from services.wbc.service import WbcConfig
+from services.wbc.config import WbcConfig
 from shared.config import ConfigError, from_dict
 
 

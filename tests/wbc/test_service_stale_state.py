@@ -8,7 +8,8 @@ from __future__ import annotations
 import time
 
 from services.sim.core import SimCore
-from services.wbc.service import WbcConfig, WbcService
+from services.wbc.config import WbcConfig
+from services.wbc.service import WbcService
 from shared import msgs, topics
 from shared.transport import Bus
 from tests.sim.helpers import sim_config

@@ -1,0 +1,24 @@
+"""Planner service configuration (``services/planner/config.toml``), loaded strictly by shared.config."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerServiceConfig:
+    model_path: str = "services/planner/models/zara1_stl.pt"
+    num_samples: int = 20
+    seed: int = 0
+    max_neighbours: int = 64
+    pose_timeout_s: float = 0.5
+    crowd_timeout_s: float = 0.5
+    forget_person_after_s: float = 1.2
+
+    def resolved_model(self) -> Path:
+        p = Path(self.model_path)
+        return p if p.is_absolute() else REPO / p
