@@ -269,6 +269,7 @@ class LowLevelLink:
         if self._intake is not None:
             raise ValueError("a link end receives one topic (its peer sends one)")
         self._intake = Intake(self.bus.key(topic.key), topic, callback, self.counters, check_sequence)
+        self.bus.subscribed.append(self._intake.key)
         self._tag = schema_tag(topic)
         return self._intake
 

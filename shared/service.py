@@ -14,6 +14,7 @@ handling (SIGINT/SIGTERM -> clean stop), gc freezing and optional SCHED_FIFO.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 import threading
@@ -38,16 +39,73 @@ from shared.loop import (
     quiet_gc,
     try_realtime,
 )
+from shared.topics import Topic
 from shared.transport import Bus, TransportError
 
 C = TypeVar("C")
 REALTIME_WORKER_PRIORITY = 45  # below a fixed-rate loop's 50, above everything else
+#: topic families every service has, or that belong to a transport rather than to one service
+_GENERIC_FAMILIES = ("diag/", "events/", "health/", "link/", topics.BATCH_PREFIX)
+
+
+@dataclasses.dataclass(frozen=True)
+class Ports:
+    """What a service reads and writes, as class-level data (Drake's declared ports).
+
+    ``inputs``/``outputs``: the topics it subscribes to and publishes (its own diagnostics,
+    events and heartbeat are implied). ``trigger``: the input whose messages drive an
+    input-driven service. ``rate``: what paces it, in words, for the README's process table.
+    ``Service.run`` checks after ``configure()`` that what was wired is exactly what is declared
+    (``PortsError`` otherwise), and tests/test_repository.py checks the README's table against
+    every declaration.
+    """
+
+    inputs: tuple[Topic, ...] = ()
+    outputs: tuple[Topic, ...] = ()
+    trigger: Topic | None = None
+    rate: str = ""
+
+    def input_keys(self) -> set[str]:
+        return {t.key for t in self.inputs}
+
+    def output_keys(self) -> set[str]:
+        return {t.key for t in self.outputs}
+
+
+class PortsError(RuntimeError):
+    """A service wired other topics than its ``ports`` declare (a programming error)."""
+
+
+def _specific(keys: set[str]) -> set[str]:
+    return {k for k in keys if not k.startswith(_GENERIC_FAMILIES)}
+
+
+def check_ports(service: Service) -> None:
+    """Compare a configured service's subscriptions and publishers with its declaration."""
+    ports = service.ports
+    if ports is None:
+        return
+    ns = len(service.bus.namespace) + 1
+    wired_in = _specific({k[ns:] for k in service.bus.subscribed})
+    wired_out = _specific({p.key[ns:] for p in service.bus.publishers})
+    problems = []
+    for what, declared, wired in (("input", ports.input_keys(), wired_in), ("output", ports.output_keys(), wired_out)):
+        if declared - wired:
+            problems.append(f"declared {what}s not wired: {sorted(declared - wired)}")
+        if wired - declared:
+            problems.append(f"{what}s wired but not declared: {sorted(wired - declared)}")
+    if ports.trigger is not None and ports.trigger not in ports.inputs:
+        problems.append(f"trigger {ports.trigger.key} is not an input")
+    if problems:
+        raise PortsError(f"{service.name}: " + "; ".join(problems))
 
 
 class Service:
     """Base class. Subclasses set ``name`` and override ``configure``/``step``."""
 
     name = "service"
+    #: what it subscribes to and publishes (None: dynamic, e.g. the recorder's ``**``)
+    ports: Ports | None = None
     #: stop subscriptions before the final diagnostics, so their counts are final
     close_inputs_on_stop = True
 
@@ -172,6 +230,7 @@ class Service:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: self.stop())
         self.configure()
+        check_ports(self)
         quiet_gc()
         if self.realtime_requested:
             self.realtime_granted = try_realtime()

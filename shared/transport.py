@@ -534,6 +534,7 @@ class Bus:
             raise TransportError(f"cannot open Zenoh session: {exc}") from None
         self.counters = DropCounters()
         self.publishers: list[Publisher] = []  # typed publishers, for sent counts in diagnostics
+        self.subscribed: list[str] = []  # keys of typed subscriptions (Service ports checks)
         self._closables: list[Any] = []
         self._token: zenoh.LivelinessToken | None = None
         self._lock = threading.Lock()
@@ -560,6 +561,7 @@ class Bus:
     ) -> Subscriber:
         sub = Subscriber(self.session, key or self.key(topic.key), topic, callback, self.counters, check_sequence)
         self._closables.append(sub)
+        self.subscribed.append(sub.key)
         return sub
 
     def latest(self, topic: Topic, *, validate: Callable[[Any], bool] | None = None, key: str | None = None) -> Latest:

@@ -49,3 +49,51 @@ def test_every_doc_the_code_cites_exists() -> None:
             if not (REPO / "docs" / name.decode()).is_file():
                 missing.add(f"{path.relative_to(REPO)} -> docs/{name.decode()}")
     assert not missing, sorted(missing)
+
+
+def _readme_process_rows() -> dict[str, tuple[str, set[str], set[str]]]:
+    """README "What runs": name -> (rate, input keys, output keys), transport families left out."""
+    text = (REPO / "README.md").read_text()
+    section = text[text.index("## What runs") :]
+    section = section[: section.index("\n## ", 4)]
+    rows = {}
+    generic = ("events/", "diag/", "health/", "batch/", "link/")
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) != 5 or not cells[1].startswith("`services."):
+            continue
+
+        def keys(cell: str) -> set[str]:
+            return {k for k in re.findall(r"`([a-z_/*<>.]+)`", cell) if not k.startswith(generic)}
+
+        rows[cells[0]] = (cells[2], keys(cells[3]), keys(cells[4]))
+    return rows
+
+
+def test_readme_process_table_matches_the_declared_ports() -> None:
+    from services.goal.__main__ import GoalService
+    from services.mpc.service import MpcService
+    from services.planner.service import PlannerService
+    from services.sim.service import SimService
+    from services.viz.__main__ import VizService
+    from services.wbc.service import WbcService
+
+    rows = _readme_process_rows()
+    for cls in (SimService, WbcService, MpcService, PlannerService, GoalService, VizService):
+        assert cls.name in rows, f"README 'What runs' has no row for {cls.name}"
+        rate, inputs, outputs = rows[cls.name]
+        p = cls.ports
+        assert rate == p.rate, (cls.name, rate, p.rate)
+        assert inputs == p.input_keys(), (cls.name, inputs, p.input_keys())
+        assert outputs == p.output_keys(), (cls.name, outputs, p.output_keys())
+
+
+def test_every_service_of_the_launch_file_is_a_declared_service_package() -> None:
+    import tomllib
+
+    spec = tomllib.loads((REPO / "tools/demo/stack.toml").read_text())
+    rows = _readme_process_rows()
+    for svc in spec["service"]:
+        module = svc["module"]
+        assert module.startswith("services.") and (REPO / module.replace(".", "/") / "__main__.py").is_file(), module
+        assert svc["name"] in rows, f"{svc['name']} is launched but not in README 'What runs'"

@@ -18,12 +18,13 @@ import time
 
 from services.goal.ids import new_goal_id
 from shared import msgs, topics
-from shared.service import Service, base_argparser
+from shared.service import Ports, Service, base_argparser
 from shared.transport import Bus, TransportError
 
 
 class GoalService(Service):
     name = "goal"
+    ports = Ports(inputs=(topics.GOAL,), outputs=(topics.GOAL,), rate="1 Hz")
 
     def __init__(self, bus: Bus, goal: msgs.Goal) -> None:
         super().__init__(bus, 1.0)

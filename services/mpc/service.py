@@ -28,7 +28,7 @@ from services.mpc.config import MpcConfig
 from services.mpc.core import CrowdInput, MpcCore, PathInput, RobotStepState, StepCommandOut, StepMode
 from shared import msgs, topics
 from shared.limits import load_limits
-from shared.service import Service
+from shared.service import Ports, Service
 from shared.transport import Bus
 
 DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
@@ -74,6 +74,12 @@ def step_state_from_gait(g: msgs.GaitStatus) -> RobotStepState | None:
 
 class MpcService(Service):
     name = "mpc"
+    ports = Ports(
+        inputs=(topics.GAIT, topics.PATH, topics.CROWD, topics.GOAL),
+        outputs=(topics.STEP_COMMAND,),
+        trigger=topics.GAIT,
+        rate="every step + 10 Hz",
+    )
 
     def __init__(self, bus: Bus, config: MpcConfig) -> None:
         super().__init__(bus, None, budget_s=0.003)

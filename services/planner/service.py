@@ -33,7 +33,7 @@ from services.planner.config import PlannerServiceConfig
 from services.planner.service_core import PlannerCore, PlannerCoreConfig
 from shared import msgs, topics
 from shared.limits import load_limits
-from shared.service import Service
+from shared.service import Ports, Service
 from shared.transport import Bus
 
 HISTORY_LEN = 8
@@ -57,6 +57,12 @@ def sway_free_position(samples: np.ndarray, t_now_s: float, window_s: float) -> 
 
 class PlannerService(Service):
     name = "planner"
+    ports = Ports(
+        inputs=(topics.BASE_POSE, topics.CROWD, topics.GOAL),
+        outputs=(topics.PATH,),
+        trigger=topics.BASE_POSE,
+        rate="2.5 Hz (sim time)",
+    )
 
     def __init__(self, bus: Bus, config: PlannerServiceConfig) -> None:
         limits = load_limits()

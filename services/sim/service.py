@@ -41,7 +41,7 @@ from services.sim.viz import SceneBuilder
 from shared import msgs, topics
 from shared.loop import CycleStats, LatencyWindow, promote_other_threads
 from shared.lowlevel import LowLevelLink
-from shared.service import Service
+from shared.service import Ports, Service
 from shared.transport import Bus
 
 # Tick phases of the decimated work (crowd model at phase 0, pose at half its period), so no two
@@ -57,6 +57,11 @@ def _every(rate_hz: float, control_rate_hz: float) -> int:
 
 class SimService(Service):
     name = "sim"
+    ports = Ports(
+        inputs=(topics.JOINT_COMMAND,),
+        outputs=(topics.ROBOT_STATE, topics.BASE_POSE, topics.CROWD, topics.SCENE),
+        rate="1 kHz physics and state (lockstep: one tick per command)",
+    )
 
     def __init__(self, bus: Bus, config: SimConfig | None = None, *, realtime: bool = False) -> None:
         self.config = config or SimConfig()

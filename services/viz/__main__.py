@@ -18,7 +18,7 @@ import sys
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from shared import msgs, topics
-from shared.service import Service, run_service
+from shared.service import Ports, Service, run_service
 from shared.transport import Bus
 
 FOOTSTEPS_KEPT = 40
@@ -35,6 +35,11 @@ def _line(entity, xs, ys, z: float, thickness: float, rgba) -> None:
 
 class VizService(Service):
     name = "viz"
+    ports = Ports(
+        inputs=(topics.PATH, topics.STEP_COMMAND, topics.GAIT),
+        outputs=(topics.PLAN_SCENE,),
+        rate="5 Hz",
+    )
 
     def __init__(self, bus: Bus) -> None:
         super().__init__(bus, 5.0)

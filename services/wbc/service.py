@@ -38,7 +38,7 @@ from services.wbc.gait import GaitMode as CtrlMode
 from services.wbc.rt_guard import RtGuard
 from shared import msgs, topics
 from shared.lowlevel import LowLevelLink
-from shared.service import Service
+from shared.service import Ports, Service
 from shared.transport import Bus
 
 
@@ -66,6 +66,12 @@ def controller_command(
 
 class WbcService(Service):
     name = "wbc"
+    ports = Ports(
+        inputs=(topics.ROBOT_STATE, topics.STEP_COMMAND),
+        outputs=(topics.JOINT_COMMAND, topics.GAIT),
+        trigger=topics.ROBOT_STATE,
+        rate="each state (1 kHz)",
+    )
 
     def __init__(self, bus: Bus, config: WbcConfig, realtime: bool = False) -> None:
         super().__init__(bus, None, budget_s=config.service.budget_us * 1e-6, realtime=realtime)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -73,3 +74,34 @@ sys.exit(run_service("x", "x", Cfg, None, lambda bus, cfg, args: Service(bus, cf
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "key 'rate_hz': expected float, got str" in lines[0] and str(cfg) in lines[0]
+
+
+def test_wiring_other_topics_than_declared_stops_the_start(router_endpoint, namespace):
+    """Declared ports are checked against what configure() wires, before the service runs."""
+    from shared.service import Ports, PortsError, Service, check_ports
+
+    class Declared(Service):
+        name = "declared"
+        ports = Ports(inputs=(topics.GOAL,), outputs=(topics.PATH,), trigger=topics.GOAL)
+
+        def __init__(self, bus, sub, pub):
+            super().__init__(bus, None)
+            self.sub, self.pub = sub, pub
+
+        def configure(self):
+            self.bus.subscribe(self.sub, lambda m: True)
+            self.bus.publisher(self.pub)
+
+    for sub, pub, problem in (
+        (topics.GOAL, topics.PATH, None),
+        (topics.CROWD, topics.PATH, "inputs wired but not declared: ['crowd/state']"),
+        (topics.GOAL, topics.STEP_COMMAND, "declared outputs not wired: ['plan/path']"),
+    ):
+        with Bus("declared", namespace=namespace) as bus:
+            svc = Declared(bus, sub, pub)
+            svc.configure()
+            if problem is None:
+                check_ports(svc)
+            else:
+                with pytest.raises(PortsError, match=re.escape(problem)):
+                    check_ports(svc)
