@@ -109,11 +109,23 @@ class Service:
     #: stop subscriptions before the final diagnostics, so their counts are final
     close_inputs_on_stop = True
 
-    def __init__(self, bus: Bus, rate_hz: float | None, *, budget_s: float | None = None, realtime: bool = False):
+    def __init__(
+        self,
+        bus: Bus,
+        rate_hz: float | None,
+        *,
+        budget_s: float | None = None,
+        realtime: bool = False,
+        nominal_period_s: float | None = None,
+    ):
+        """``rate_hz``: a fixed-rate loop calls ``step``; None: input-driven (``serve``).
+        ``nominal_period_s``: the period the loop statistics compare against, for an
+        input-driven service (the rate its trigger arrives at); default 1/rate_hz, else 1 s."""
         self.bus = bus
         self.rate_hz = rate_hz
-        nominal = 1.0 / rate_hz if rate_hz else 1.0
+        nominal = nominal_period_s or (1.0 / rate_hz if rate_hz else 1.0)
         self.stats = CycleStats(nominal, budget_s=budget_s)
+        self._wake = threading.Event()
         self.counters = bus.counters
         self.realtime_requested = realtime
         self.realtime_granted = False
@@ -140,10 +152,20 @@ class Service:
         """Release resources (called once, after the loop stopped)."""
 
     def serve(self) -> None:
-        """Main-thread work of an input-driven service (no ``rate_hz``): by default just
-        wait for the stop request while subscriber callbacks do the work."""
-        while not self._stop.wait(0.1):
-            pass
+        """Main-thread work of an input-driven service (no ``rate_hz``): ``update()`` after each
+        ``wake()`` (a subscriber callback's request), until stopped. Services that compute in
+        their callbacks (the WBC) never call ``wake()``."""
+        while not self._stop.is_set():
+            if self._wake.wait(0.1) and not self._stop.is_set():
+                self._wake.clear()
+                self.update()
+
+    def wake(self) -> None:
+        """Ask the main thread for one ``update()`` (from a subscriber callback; never blocks)."""
+        self._wake.set()
+
+    def update(self) -> Any:
+        """One decision of an input-driven service from its latest inputs (tests call it directly)."""
 
     def extra_counters(self) -> dict[str, int]:
         """Service-specific counters added to diagnostics."""
@@ -156,6 +178,7 @@ class Service:
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()  # an input-driven main thread sees the stop at once
         if self._loop is not None:
             self._loop.stop()
 

@@ -18,7 +18,6 @@ taken again.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from pathlib import Path
 
@@ -82,11 +81,9 @@ class MpcService(Service):
     )
 
     def __init__(self, bus: Bus, config: MpcConfig) -> None:
-        super().__init__(bus, None, budget_s=0.003)
-        self.stats.nominal_ns = int(1e9 / config.service.replan_rate_hz)
+        super().__init__(bus, None, budget_s=0.003, nominal_period_s=1.0 / config.service.replan_rate_hz)
         self.config = config
         self.core = MpcCore(load_limits(), config)
-        self._wake = threading.Event()
         self._goal_key: tuple[int, float, float] | None = None
         self._path_hdr: msgs.Header | None = None
         self._step_msg = msgs.StepCommand()
@@ -103,7 +100,7 @@ class MpcService(Service):
     def _wake_on_gait(self, g: msgs.GaitStatus) -> bool:
         if step_state_from_gait(g) is None:
             return False
-        self._wake.set()
+        self.wake()
         return True
 
     @staticmethod
@@ -111,13 +108,6 @@ class MpcService(Service):
         return 0 < len(p.x_m) == len(p.y_m) and p.dt_s > 0
 
     # -- loop ---------------------------------------------------------------------
-    def serve(self) -> None:
-        while not self.stopping:
-            if not self._wake.wait(0.1):
-                continue
-            self._wake.clear()
-            self.update()
-
     def update(self) -> StepCommandOut | None:
         """One planning decision from the latest inputs (callable from tests)."""
         g = self.gait.fresh(GAIT_TIMEOUT_S)

@@ -66,11 +66,9 @@ class PlannerService(Service):
 
     def __init__(self, bus: Bus, config: PlannerServiceConfig) -> None:
         limits = load_limits()
-        super().__init__(bus, None, budget_s=0.05)
+        super().__init__(bus, None, budget_s=0.05, nominal_period_s=limits.step_time_s)
         self.period_s = limits.step_time_s
-        self.stats.nominal_ns = int(self.period_s * 1e9)
         self.config = config
-        self._wake = threading.Event()
         self._next_tick_s: float | None = None
         self._tick_time_s = 0.0
         self.robot_hist: collections.deque = collections.deque(maxlen=HISTORY_LEN)
@@ -115,14 +113,8 @@ class PlannerService(Service):
             # first pose, a tick boundary, or the sim restarted (time went back)
             self._next_tick_s = t + self.period_s
             self._tick_time_s = t
-            self._wake.set()
+            self.wake()
         return True
-
-    def serve(self) -> None:
-        while not self.stopping:
-            if self._wake.wait(0.1):
-                self._wake.clear()
-                self.update()
 
     def _sample_histories(self, pose: msgs.BasePose, crowd: msgs.CrowdState | None, t_s: float) -> None:
         with self._poses_lock:

@@ -30,7 +30,6 @@ import zenoh
 
 from services.recorder.config import RecorderConfig
 from services.recorder.writer import LogWriter
-from shared.loop import CycleStats
 from shared.service import Service
 from shared.transport import Bus
 
@@ -50,10 +49,10 @@ class RecorderService(Service):
     close_inputs_on_stop = False
 
     def __init__(self, bus: Bus, cfg: RecorderConfig, *, verbose: bool = True) -> None:
-        super().__init__(bus, None)
+        # its loop statistics are the flush cycle's (module docstring)
+        super().__init__(bus, None, budget_s=cfg.flush_period_s, nominal_period_s=cfg.flush_period_s)
         self.cfg = cfg
         self.verbose = verbose
-        self.stats = CycleStats(cfg.flush_period_s, budget_s=cfg.flush_period_s)
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         # Receive-thread counters (only that thread writes them).
         self.received = 0
@@ -64,7 +63,7 @@ class RecorderService(Service):
         self._writer_thread: threading.Thread | None = None
         self._sub: zenoh.Subscriber | None = None
         self._writer_done = threading.Event()
-        self._wake = threading.Event()  # set only to cut the drain sleep short at shutdown
+        self._drain_wake = threading.Event()  # set only to cut the drain sleep short at shutdown
         self.error = ""
 
     # -- ports ----------------------------------------------------------------
@@ -107,7 +106,7 @@ class RecorderService(Service):
     def _writer_loop(self) -> None:
         assert self.writer is not None
         w = self.writer
-        wake = self._wake.wait
+        wake = self._drain_wake.wait
         get_nowait = self._queue.get_nowait
         write = w.write
         Empty = queue.Empty
@@ -205,7 +204,7 @@ class RecorderService(Service):
                 self._sub.undeclare()
             self._sub = None
         self._queue.put(_STOP)
-        self._wake.set()
+        self._drain_wake.set()
         if self._writer_thread is not None:
             self._writer_thread.join(timeout=30.0)
         if self.verbose and self.writer is not None:

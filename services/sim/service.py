@@ -39,7 +39,7 @@ from services.sim.core import SimCore
 from services.sim.render import FrameRecorder, render_with_fallback
 from services.sim.viz import SceneBuilder
 from shared import msgs, topics
-from shared.loop import CycleStats, LatencyWindow, promote_other_threads
+from shared.loop import LatencyWindow, promote_other_threads
 from shared.lowlevel import LowLevelLink
 from shared.service import Ports, Service
 from shared.transport import Bus
@@ -67,10 +67,8 @@ class SimService(Service):
         self.config = config or SimConfig()
         self.lockstep = self.config.mode == "lockstep"
         rate = self.config.physics.control_rate_hz
-        super().__init__(bus, None if self.lockstep else rate, realtime=realtime)
-        if self.lockstep:
-            # The base class sized the stats for an input-driven service; a tick is still 1 ms.
-            self.stats = CycleStats(1.0 / rate)
+        # lockstep is input-driven (one tick per command), and a tick is still 1 ms
+        super().__init__(bus, None if self.lockstep else rate, realtime=realtime, nominal_period_s=1.0 / rate)
         self._lock = threading.Lock()
         self.cmd_latency = LatencyWindow("state->cmd")
         self.latencies.append(self.cmd_latency)

@@ -74,8 +74,9 @@ class WbcService(Service):
     )
 
     def __init__(self, bus: Bus, config: WbcConfig, realtime: bool = False) -> None:
-        super().__init__(bus, None, budget_s=config.service.budget_us * 1e-6, realtime=realtime)
-        self.stats.nominal_ns = 1_000_000  # state arrives at 1 kHz
+        super().__init__(
+            bus, None, budget_s=config.service.budget_us * 1e-6, realtime=realtime, nominal_period_s=1e-3
+        )  # states arrive at 1 kHz
         self.config = config
         self.controller = WalkingController(config.walking)
         self._link: LowLevelLink | None = None
