@@ -223,6 +223,7 @@ READ_ERRORS: tuple[type[BaseException], ...] = (
     struct.error,
     zlib.error,
     ValueError,
+    OverflowError,  # a length field beyond any index ("cannot fit 'int' into an index-sized integer")
     KeyError,
     IndexError,
     EOFError,

@@ -151,6 +151,24 @@ def test_recover_never_crashes_on_damage(tmp_path: Path, cut: float, flip: int) 
     assert len(read_messages(tmp_path / "out.mcap")) == res.messages
 
 
+def test_recover_survives_a_chunk_claiming_an_impossible_length(tmp_path: Path) -> None:
+    """A flipped byte once made a chunk's records length 1.2e19: the reader's read() raised
+    OverflowError, which recover did not expect (found by the test above)."""
+    import struct
+
+    path, _ = _chunked_file(tmp_path, 200, 20)
+    data = bytearray(path.read_bytes())
+    pos = 8  # after the magic: opcode (1 byte), length (u64), content
+    while data[pos] != 0x06:  # the first Chunk record
+        pos += 9 + struct.unpack_from("<Q", data, pos + 1)[0]
+    body = pos + 9
+    comp_len = struct.unpack_from("<I", data, body + 28)[0]  # start, end, size (u64 x3), crc (u32)
+    struct.pack_into("<Q", data, body + 32 + comp_len, 0xA500_0000_0000_00F2)  # records length
+    res = recover(_write(tmp_path / "huge.mcap", bytes(data)), tmp_path / "out.mcap")
+    assert res.stop_reason and res.messages == 0
+    assert read_messages(tmp_path / "out.mcap") == []
+
+
 def test_recover_rejects_non_mcap(tmp_path: Path) -> None:
     with pytest.raises(RecoverError, match="not an MCAP"):
         recover(_write(tmp_path / "x.mcap", b"hello world, not mcap"), tmp_path / "y.mcap")

@@ -1,0 +1,1 @@
+"""The smallest complete service: copy it to start a new one (see __main__.py)."""
