@@ -155,7 +155,7 @@ class LinkPublisher:
         return stamp
 
     def flush(self) -> None:
-        """Put the pending messages as one Batch (from the Bus's sender thread)."""
+        """Hand the pending messages to the Bus's sender thread as one Batch (never waits here)."""
         items = self._items
         if not items:
             return

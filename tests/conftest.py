@@ -6,6 +6,8 @@ import contextlib
 import os
 import sys
 import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -55,6 +57,16 @@ def namespace(request) -> str:
     """A namespace unique to the test, so tests on one router never see each other's traffic."""
     name = request.node.name.replace("[", "_").replace("]", "").replace("-", "_")
     return f"test_{os.getpid()}_{name}"[:80]
+
+
+def wait_for(pred: Callable[[], object], timeout: float = 5.0, poll_s: float = 0.01) -> bool:
+    """Poll ``pred`` until it is truthy or ``timeout`` passed; its last value decides."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(poll_s)
+    return bool(pred())
 
 
 @contextlib.contextmanager

@@ -9,16 +9,7 @@ import pytest
 from services.example.__main__ import ExampleConfig, ProgressService, main
 from shared import msgs, topics
 from shared.transport import Bus
-from tests.conftest import running
-
-
-def wait_for(pred, timeout=5.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
+from tests.conftest import running, wait_for
 
 
 def test_reports_each_metre_of_progress(router_endpoint, namespace):

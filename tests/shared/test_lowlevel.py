@@ -11,15 +11,7 @@ import pytest
 from shared import msgs, topics
 from shared.lowlevel import LinkConfig, LowLevelLink, parse_address, schema_tag
 from shared.transport import Bus
-
-
-def wait_for(pred, timeout=5.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.005)
-    return pred()
+from tests.conftest import wait_for
 
 
 def command(n: int = 20) -> msgs.JointCommand:

@@ -6,12 +6,12 @@ import re
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
 from shared import msgs, topics
 from shared.transport import Bus
+from tests.conftest import wait_for
 
 CHILD = """
 import sys
@@ -24,15 +24,6 @@ class Ticker(Service):
 
 sys.exit(run_service("ticker", "test service", None, None, lambda bus, cfg, args: Ticker(bus, 200.0)))
 """
-
-
-def wait_for(pred, timeout=5.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return pred()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

@@ -10,15 +10,7 @@ import pytest
 
 from shared import msgs, topics
 from shared.transport import Bus, TransportError, load_zenoh_config, schema_of
-
-
-def wait_for(pred, timeout=3.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
+from tests.conftest import wait_for
 
 
 @pytest.fixture
