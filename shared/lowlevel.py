@@ -39,8 +39,9 @@ from typing import Any
 from google.protobuf.message import Message
 
 from shared import msgs, topics
+from shared.counters import Counters
 from shared.topics import Topic
-from shared.transport import Bus, DropCounters, Intake, stamp_header
+from shared.transport import Bus, Intake, stamp_header
 
 MAX_DATAGRAM = 65_507  # the largest UDP payload over IPv4
 TAG_BYTES = 4
@@ -184,7 +185,7 @@ class LowLevelLink:
         self.peer = peer
         self.config = config or LinkConfig()
         self.config.validate()
-        self.counters: DropCounters = bus.counters
+        self.counters: Counters = bus.counters
         host, port = parse_address(self.config.bind, "link.bind")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:

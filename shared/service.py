@@ -28,6 +28,7 @@ import psutil
 
 from shared import msgs, topics
 from shared.config import ConfigError, load_dataclass
+from shared.counters import clamp_u64
 from shared.health import HEARTBEAT_PERIOD_OTHER_S, HEARTBEAT_PERIOD_S
 from shared.loop import (
     CycleStats,
@@ -202,7 +203,7 @@ class Service:
                 name = f"deferred_dropped:{pub.key[prefix:]}"
                 merged[name] = merged.get(name, 0) + pub.deferred_dropped
         for k, v in sorted(merged.items()):
-            d.counters.add(name=k, value=int(v))
+            d.counters.add(name=k, value=clamp_u64(int(v)))
         for lat in self.latencies:
             d.latencies.append(lat.snapshot())
         return d

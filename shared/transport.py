@@ -41,6 +41,7 @@ from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
 
 from shared import msgs
+from shared.counters import Counters
 from shared.topics import Topic, liveliness_key
 from shared.transport_qos import QoS
 
@@ -120,28 +121,6 @@ def inline(callback: Callable[[Any], Any]) -> zenoh.handlers.Callback:
     store or answer), so they run inline.
     """
     return zenoh.handlers.Callback(callback, indirect=False)
-
-
-class DropCounters:
-    """Named counters (drops by reason, messages in/out). Cheap increments, no locks:
-    a lost increment under a race only under-counts by one."""
-
-    __slots__ = ("_values",)
-
-    def __init__(self) -> None:
-        self._values: dict[str, int] = {}
-
-    def inc(self, name: str, n: int = 1) -> None:
-        self._values[name] = self._values.get(name, 0) + n
-
-    def get(self, name: str) -> int:
-        return self._values.get(name, 0)
-
-    def items(self) -> list[tuple[str, int]]:
-        return sorted(self._values.items())
-
-    def as_dict(self) -> dict[str, int]:
-        return dict(self._values)
 
 
 def _finite_checker(descriptor: Any) -> Callable[[Message], bool]:
@@ -396,7 +375,7 @@ class Intake(Generic[M]):
         key: str,
         topic: Topic,
         callback: Callable[[M], Any],
-        counters: DropCounters,
+        counters: Counters,
         check_sequence: bool = True,
     ) -> None:
         self.key = key
@@ -463,7 +442,7 @@ class Subscriber(Intake[M]):
         key: str,
         topic: Topic,
         callback: Callable[[M], Any],
-        counters: DropCounters,
+        counters: Counters,
         check_sequence: bool = True,
     ) -> None:
         super().__init__(key, topic, callback, counters, check_sequence)
@@ -532,7 +511,7 @@ class Bus:
             self.session = zenoh.open(cfg)
         except zenoh.ZError as exc:
             raise TransportError(f"cannot open Zenoh session: {exc}") from None
-        self.counters = DropCounters()
+        self.counters = Counters()
         self.publishers: list[Publisher] = []  # typed publishers, for sent counts in diagnostics
         self.subscribed: list[str] = []  # keys of typed subscriptions (Service ports checks)
         self._closables: list[Any] = []

@@ -94,7 +94,7 @@ class RecorderService(Service):
             n = svc.received + 1
             svc.received = n
             w = svc.writer
-            backlog = n - (w.counters.written if w is not None else 0) - svc.dropped
+            backlog = n - (w.counters.get("written") if w is not None else 0) - svc.dropped
             if backlog > max_backlog:
                 svc.dropped += 1
                 return
@@ -175,7 +175,7 @@ class RecorderService(Service):
 
     def _write_failed(self, exc: BaseException) -> None:
         if self.writer is not None:
-            self.writer.counters.write_errors += 1
+            self.writer.counters.inc("write_errors")
         if not self.error:
             self.error = f"{type(exc).__name__}: {exc}"
             print(f"[recorder] write error: {self.error}", file=sys.stderr, flush=True)

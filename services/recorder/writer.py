@@ -22,6 +22,7 @@ from mcap.writer import CompressionType, Writer
 
 from services.recorder.config import RecorderConfig
 from shared import topics
+from shared.counters import Counters
 from shared.mcap_io import CLOCK_METADATA, ZENOH_ENCODING_KEY, channel_spec, header_of, schema_data
 from shared.msgs import Batch, has_header
 from shared.transport import encoding_for
@@ -39,34 +40,18 @@ class _Channel:
     inner_encoding: str = ""  # ... with this encoding
 
 
-class WriterCounters:
-    """Counts owned by the writer thread (single writer: no locks)."""
-
-    __slots__ = (
-        "written",
-        "bytes_in",
-        "unknown_schema",
-        "non_protobuf",
-        "bad_header",
-        "write_errors",
-        "files",
-        "batches",
-        "bad_batch",
-    )
-
-    def __init__(self) -> None:
-        self.written = 0
-        self.bytes_in = 0
-        self.unknown_schema = 0
-        self.non_protobuf = 0
-        self.bad_header = 0
-        self.write_errors = 0
-        self.files = 0
-        self.batches = 0  # batch/<key> messages unpacked into their items
-        self.bad_batch = 0  # batch/<key> messages recorded as they came (undecodable, mismatched)
-
-    def as_dict(self) -> dict[str, int]:
-        return {k: getattr(self, k) for k in self.__slots__}
+#: the writer's counts, present (at 0) from the start so the diagnostics always list them
+WRITER_COUNTERS = (
+    "written",
+    "bytes_in",
+    "unknown_schema",
+    "non_protobuf",
+    "bad_header",
+    "write_errors",
+    "files",
+    "batches",  # batch/<key> messages unpacked into their items
+    "bad_batch",  # batch/<key> messages recorded as they came (undecodable, mismatched)
+)
 
 
 def log_file_name(prefix: str, index: int, wall_time_s: float) -> str:
@@ -90,7 +75,7 @@ class LogWriter:
         self.cfg = cfg
         self.namespace = namespace
         self.prefix = cfg.file_prefix or namespace.replace("/", "_")
-        self.counters = WriterCounters()
+        self.counters = Counters(*WRITER_COUNTERS)
         self.files: list[Path] = []
         self._clock_ns = clock_ns
         self._on_new_file = on_new_file
@@ -137,7 +122,7 @@ class LogWriter:
         self._file_start_ns = self._clock_ns()
         self._file_messages = 0
         self.files.append(path)
-        self.counters.files += 1
+        self.counters.inc("files")
         if self._on_new_file is not None:
             self._on_new_file(path)
 
@@ -215,7 +200,7 @@ class LogWriter:
         key, enc = ch.inner_key, ch.inner_encoding
         for item, stamp in zip(items, stamps, strict=True):
             self.write(key, item, enc, recv_ns - min(max(last - stamp, 0), 10_000_000_000))
-        self.counters.batches += 1
+        self.counters.inc("batches")
         return True
 
     def write(self, key: str, payload: bytes, encoding: str, recv_ns: int) -> None:
@@ -226,26 +211,26 @@ class LogWriter:
         if ch.inner_key:
             if self._write_batch(ch, payload, recv_ns):
                 return
-            self.counters.bad_batch += 1
+            self.counters.inc("bad_batch")
         c = self.counters
         publish_ns = recv_ns
         seq = 0
         if ch.has_header:
             h = header_of(payload)
             if h is None or h.stamp_ns == 0:
-                c.bad_header += 1
+                c.inc("bad_header")
             else:
                 publish_ns = h.stamp_ns
                 seq = h.seq & 0xFFFFFFFF
         elif ch.kind == "unknown_schema":
-            c.unknown_schema += 1
+            c.inc("unknown_schema")
         elif ch.kind == "non_protobuf":
-            c.non_protobuf += 1
+            c.inc("non_protobuf")
         assert self._writer is not None
         self._writer.add_message(ch.id, recv_ns, payload, publish_ns, seq)
         self._file_messages += 1
-        c.written += 1
-        c.bytes_in += len(payload)
+        c.inc("written")
+        c.inc("bytes_in", len(payload))
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS (survives a process kill)."""

@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 
+from shared.counters import Counters
 from shared.mcap_io import McapFile, RecordedMessage, header_of
 
 REGEX_PREFIX = "re:"
@@ -143,15 +144,6 @@ class BagClock:
         return self._rate
 
 
-@dataclasses.dataclass
-class PlayCounters:
-    published: int = 0
-    loops: int = 0
-    bytes: int = 0
-    publish_errors: int = 0
-    late_max_us: float = 0.0  # worst lateness of a publish against its schedule
-
-
 class Player:
     """Publishes a file's messages on schedule: wall = segment start + (log_time - first) / rate."""
 
@@ -176,7 +168,7 @@ class Player:
         self.start_ns = first + int(opts.start_offset_s * 1e9)
         self.end_ns = last + 1 if opts.duration_s is None else self.start_ns + int(opts.duration_s * 1e9)
         self.clock = BagClock(first)
-        self.counters = PlayCounters()
+        self.counters = Counters("published", "loops", "bytes", "publish_errors", "late_max_us")
         self._clock_ns = clock_ns
         self._stop = threading.Event()
         self._wait = wait or self._stop.wait
@@ -206,20 +198,19 @@ class Player:
             if delay > 0 and self._wait(delay / 1e9):
                 break  # stop() while waiting
             late_us = (now() - target) / 1e3
-            if late_us > c.late_max_us:
-                c.late_max_us = late_us
+            c.peak("late_max_us", int(late_us))
             h = header_of(m.data) if m.schema_name else None
             if h is not None:
                 self.clock.saw(m.log_time_ns, h.sim_time_s)
             try:
                 self.publish(self.remap(m.topic), m.zenoh_encoding, m.data)
             except Exception:  # noqa: BLE001 - one bad publish is counted, the replay goes on
-                c.publish_errors += 1
+                c.inc("publish_errors")
                 continue
             n += 1
-            c.published += 1
-            c.bytes += len(m.data)
-        c.loops += 1
+            c.inc("published")
+            c.inc("bytes", len(m.data))
+        c.inc("loops")
         return n
 
     def play(self) -> None:

@@ -121,14 +121,7 @@ class ReplayService(Service):
         self._clock_pub.publish(self._clock_msg, sim_time_s=sim)
 
     def extra_counters(self) -> dict[str, int]:
-        c = self.player.counters
-        return {
-            "published": c.published,
-            "loops": c.loops,
-            "bytes": c.bytes,
-            "publish_errors": c.publish_errors,
-            "late_max_us": int(c.late_max_us),
-        }
+        return self.player.counters.as_dict()
 
     def on_shutdown(self) -> None:
         self.player.stop()
@@ -142,8 +135,8 @@ class ReplayService(Service):
         c = self.player.counters
         if self.verbose:
             print(
-                f"[replay] published {c.published} messages ({c.bytes} B) from {self.mcap.path} "
-                f"in {time.monotonic() - self._t0:.2f} s, {c.loops} pass(es), max lateness {c.late_max_us:.0f} us",
+                f"[replay] published {c['published']} messages ({c['bytes']} B) from {self.mcap.path} "
+                f"in {time.monotonic() - self._t0:.2f} s, {c['loops']} pass(es), max lateness {c['late_max_us']} us",
                 flush=True,
             )
         if self.error:

@@ -23,8 +23,9 @@ import zenoh
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import Message
 
+from shared.counters import Counters
 from shared.topics import Topic
-from shared.transport import DropCounters, Subscriber, encoding_for
+from shared.transport import Subscriber, encoding_for
 from tests.fuzz.strategies import Case, Input
 
 
@@ -94,7 +95,7 @@ class Feeder:
 
     def __init__(self, topic: Topic, session: zenoh.Session, key: str | None = None) -> None:
         self.topic = topic
-        self.counters = DropCounters()
+        self.counters = Counters()
         self.delivered: list[Message] = []
         self.sub = Subscriber(session, key or f"fuzz/{topic.key}", topic, self.delivered.append, self.counters)
         self.score = Score(topic.schema.split(".")[-1])

@@ -67,7 +67,7 @@ def test_foreign_and_garbage_payloads_are_recorded_and_counted(tmp_path: Path) -
     w.write("digit/raw", b"", "zenoh/bytes", 14)
     w.close()
     c = w.counters
-    assert (c.written, c.bad_header, c.unknown_schema, c.non_protobuf) == (5, 1, 1, 3)
+    assert (c["written"], c["bad_header"], c["unknown_schema"], c["non_protobuf"]) == (5, 1, 1, 3)
     got = read_messages(w.path)
     assert [m.data for m in got] == [b"\xff\xfe garbage", b"\x08\x01", b"hello", b'{"a": 1}', b""]
     assert [m.zenoh_encoding for m in got] == [
@@ -240,4 +240,4 @@ def test_a_batch_is_written_as_its_items_on_their_own_topic(tmp_path: Path) -> N
     assert [m.log_time_ns for m in states] == [5_000_000, 6_000_000, 7_000_000, 8_000_000, 9_000_000]
     assert states[0].schema_name == "digitnav.RobotState"
     assert [m.topic for m in got if m.topic != "digit/state/robot"] == ["digit/batch/state/robot"] * 2
-    assert w.counters.batches == 1 and w.counters.bad_batch == 2 and w.counters.written == 7
+    assert w.counters["batches"] == 1 and w.counters["bad_batch"] == 2 and w.counters["written"] == 7

@@ -79,7 +79,7 @@ def test_remap_on_segment_boundaries() -> None:
 def test_full_play_keeps_order_timing_and_bytes(tmp_path: Path) -> None:
     path = make_log(tmp_path)
     out, p = play(path, remap=(("digit", "replay"),))
-    assert len(out) == 110 and p.counters.published == 110
+    assert len(out) == 110 and p.counters["published"] == 110
     assert all(k.startswith("replay/") for _, k, _ in out)
     assert [d for _, _, d in out] == [m.data for m in read_messages(path)]  # bytes and order unchanged
     # the schedule follows log_time: message i at 10 ms * i (to within the fake clock's ns)
@@ -104,7 +104,7 @@ def test_loop_replays_again_and_clock_tracks_sim_time(tmp_path: Path) -> None:
                    clock_ns=t.clock, wait=t.wait)  # fmt: skip
         p.play_once()
         p.play_once()
-        assert len(out) == 20 and p.counters.loops == 2
+        assert len(out) == 20 and p.counters["loops"] == 2
         p2 = Player(f, PlayOptions(), lambda *a: None, clock_ns=t.clock, wait=t.wait)
         p2.play_once()
         # after the last state (sim 5.99 at bag t=0.99 s) the clock reads the recorded sim time
