@@ -43,6 +43,7 @@ from shared.counters import Counters
 from shared.topics import Topic
 from shared.transport import Bus, Intake, stamp_header
 
+LINK_PEER = "link-peer"  # the Intake's sender identity for whatever the connected peer sends
 MAX_DATAGRAM = 65_507  # the largest UDP payload over IPv4
 TAG_BYTES = 4
 _TIMESPEC = struct.Struct("@qq")
@@ -271,6 +272,7 @@ class LowLevelLink:
             raise ValueError("a link end receives one topic (its peer sends one)")
         self._intake = Intake(self.bus.key(topic.key), topic, callback, self.counters, check_sequence)
         self.bus.subscribed.append(self._intake.key)
+        self.bus.intakes.append(self._intake)
         self._tag = schema_tag(topic)
         return self._intake
 
@@ -285,7 +287,8 @@ class LowLevelLink:
             self.wrong_schema += 1
             intake.drop("wrong_schema", data[:TAG_BYTES].hex())
             return
-        intake.accept(data[TAG_BYTES:])
+        # one stream: the kernel delivers only the connected peer's datagrams, whatever they claim
+        intake.accept(data[TAG_BYTES:], LINK_PEER)
 
     def start_receiver(self) -> None:
         """Receive on a thread of this process (the callback runs there)."""

@@ -1,11 +1,15 @@
-"""Service lifecycle shared by every process of the stack (ros2_control-like).
+"""Service lifecycle shared by every process of the stack (ros2_control / Drake-like).
 
-A service declares its ports in ``configure()`` (subscriptions, publishers,
-buffers), does its work in ``step(tick, t_s)`` (fixed-rate) or in subscriber
-callbacks (input-driven), and gets for free: a liveliness token, a 50 Hz
-heartbeat (shared/health.py; paused while a fixed-rate loop makes no progress), a 1 Hz
-diagnostics message (loop statistics, drop counters, RSS), events, signal
-handling (SIGINT/SIGTERM -> clean stop), gc freezing and optional SCHED_FIFO.
+A service declares its ports as class data (``ports``), wires them in ``configure()``
+(``self.input(...)`` / ``self.output(...)``) and makes its decisions in one pure
+``update(inputs, t_s) -> outputs``: the latest accepted message per input in, the messages to
+publish out, no transport involved, so tests drive it without Zenoh (``Service(None, ...)``).
+The base class gathers the inputs and publishes the outputs: on a fixed-rate loop every tick
+(``rate_hz``), or for an input-driven service whenever a subscriber callback calls ``wake()``.
+It also provides a liveliness token, a 50 Hz heartbeat (shared/health.py; paused while a
+fixed-rate loop makes no progress), a 1 Hz diagnostics message (loop statistics, drop counters,
+RSS), events, signal handling (SIGINT/SIGTERM -> clean stop), gc freezing and optional
+SCHED_FIFO.
 
 ``run_service`` is the common CLI: ``--config``, ``--set key=value``,
 ``--namespace``, ``--zenoh-config``, ``--router``, ``--realtime``.
@@ -15,20 +19,22 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import signal
 import sys
 import threading
 import time
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import psutil
+from google.protobuf.message import Message
 
 from shared import msgs, topics
 from shared.config import ConfigError, load_dataclass
-from shared.counters import clamp_u64
+from shared.counters import Counters, clamp_u64
 from shared.health import HEARTBEAT_PERIOD_OTHER_S, HEARTBEAT_PERIOD_S
 from shared.loop import (
     CycleStats,
@@ -41,9 +47,10 @@ from shared.loop import (
     try_realtime,
 )
 from shared.topics import Topic
-from shared.transport import Bus, TransportError
+from shared.transport import Bus, Latest, TransportError
 
 C = TypeVar("C")
+REJECTING_MIN = 10  # messages received without one accepted, per diagnostics period
 REALTIME_WORKER_PRIORITY = 45  # below a fixed-rate loop's 50, above everything else
 #: topic families every service has, or that belong to a transport rather than to one service
 _GENERIC_FAMILIES = ("diag/", "events/", "health/", "link/", topics.BATCH_PREFIX)
@@ -71,6 +78,24 @@ class Ports:
 
     def output_keys(self) -> set[str]:
         return {t.key for t in self.outputs}
+
+
+#: a pure update's inputs: the latest accepted message of each declared input; a topic is absent
+#: while nothing has arrived, or when what arrived is older than the input's ``max_age_s``
+Inputs = Mapping[Topic, Message]
+
+
+class Output(NamedTuple):
+    """One message a pure update asks to publish, with the headers it answers (latency chain)."""
+
+    topic: Topic
+    msg: Message
+    cause: msgs.Header | None = None
+    plan: msgs.Header | None = None
+    sim_time_s: float | None = None
+
+
+NO_OUTPUT: tuple[Output, ...] = ()
 
 
 class PortsError(RuntimeError):
@@ -112,7 +137,7 @@ class Service:
 
     def __init__(
         self,
-        bus: Bus,
+        bus: Bus | None,
         rate_hz: float | None,
         *,
         budget_s: float | None = None,
@@ -122,51 +147,121 @@ class Service:
         """``rate_hz``: a fixed-rate loop calls ``step``; None: input-driven (``serve``).
         ``nominal_period_s``: the period the loop statistics compare against, for an
         input-driven service (the rate its trigger arrives at); default 1/rate_hz, else 1 s."""
-        self.bus = bus
+        self.bus = bus  # None: a service driven by tests through update(), without Zenoh
         self.rate_hz = rate_hz
         nominal = nominal_period_s or (1.0 / rate_hz if rate_hz else 1.0)
         self.stats = CycleStats(nominal, budget_s=budget_s)
         self._wake = threading.Event()
-        self.counters = bus.counters
+        self.counters = bus.counters if bus is not None else Counters()
+        self._inputs: dict[Topic, tuple[Latest, float]] = {}
+        self._outputs: dict[Topic, Any] = {}
         self.realtime_requested = realtime
         self.realtime_granted = False
         self.state = "configuring"
         self._stop = threading.Event()
         self._loop: FixedRateLoop | None = None
-        self._diag_pub = bus.publisher(topics.diagnostics(self.name))
-        # a real-time loop's events must not wait on a congested subscriber (DeferredSender)
-        self._event_pub = bus.publisher(topics.events(self.name), deferred=realtime)
-        self._heartbeat_pub = bus.publisher(topics.heartbeat(self.name))
+        if bus is not None:
+            self._diag_pub = bus.publisher(topics.diagnostics(self.name))
+            # a real-time loop's events must not wait on a congested subscriber (DeferredSender)
+            self._event_pub = bus.publisher(topics.events(self.name), deferred=realtime)
+            self._heartbeat_pub = bus.publisher(topics.heartbeat(self.name))
+        #: events emitted without a bus (tests read them here): (kind, text, value)
+        self.events_emitted: list[tuple[int, str, float]] = []
         self._process = psutil.Process()
         self.gc_pauses = gc_pauses()
         self.latencies: list[LatencyWindow] = []  # end-to-end latencies this service measures
+        self._intake_marks: dict[str, tuple[int, int]] = {}  # received, accepted at the last diagnostics
+        self._rejecting = False
         self.diag_period_s = 1.0
 
     # -- hooks ------------------------------------------------------------
     def configure(self) -> None:
-        """Declare subscriptions/publishers and allocate buffers. No work here."""
+        """Wire the declared ports (``input``/``output``) and allocate buffers. No work here."""
+
+    def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
+        """The service's decisions, pure: latest inputs in, messages to publish out.
+
+        ``t_s``: the loop's time (fixed-rate) or the trigger message's simulation time
+        (input-driven). No transport, no clock reads for decisions: tests call it directly."""
+        return NO_OUTPUT
 
     def step(self, tick: int, t_s: float) -> None:
-        """One fixed-rate cycle (only for services with ``rate_hz``)."""
+        """One fixed-rate cycle (only for services with ``rate_hz``): gather, update, publish."""
+        self.publish(self.update(self.gather(), t_s))
 
     def on_shutdown(self) -> None:
         """Release resources (called once, after the loop stopped)."""
 
     def serve(self) -> None:
-        """Main-thread work of an input-driven service (no ``rate_hz``): ``update()`` after each
-        ``wake()`` (a subscriber callback's request), until stopped. Services that compute in
-        their callbacks (the WBC) never call ``wake()``."""
+        """Main-thread work of an input-driven service (no ``rate_hz``): one ``cycle()`` after
+        each ``wake()`` (a subscriber callback's request), until stopped. Services that compute
+        in their callbacks (the WBC) never call ``wake()``."""
         while not self._stop.is_set():
             if self._wake.wait(0.1) and not self._stop.is_set():
                 self._wake.clear()
-                self.update()
+                self.cycle()
 
     def wake(self) -> None:
-        """Ask the main thread for one ``update()`` (from a subscriber callback; never blocks)."""
+        """Ask the main thread for one ``cycle()`` (from a subscriber callback; never blocks)."""
         self._wake.set()
 
-    def update(self) -> Any:
-        """One decision of an input-driven service from its latest inputs (tests call it directly)."""
+    def trigger_time_s(self, inputs: Inputs) -> float | None:
+        """The simulation time an input-driven cycle runs at: its trigger's (None: no trigger yet)."""
+        trig = self.ports.trigger if self.ports is not None else None
+        msg = inputs.get(trig) if trig is not None else None
+        return msg.header.sim_time_s if msg is not None else None
+
+    def cycle(self) -> Sequence[Output]:
+        """One input-driven decision: gather, ``update``, publish. A cycle that publishes is
+        timed into the loop statistics (a cycle with nothing to do is not a cycle)."""
+        inputs = self.gather()
+        t_s = self.trigger_time_s(inputs)
+        if t_s is None:
+            return NO_OUTPUT
+        t0 = time.monotonic_ns()
+        missed = self.stats.gap_missed(t0)
+        outs = self.update(inputs, t_s)
+        if outs:
+            self.publish(outs)
+            self.stats.record(t0, time.monotonic_ns(), missed=missed)
+        return outs
+
+    # -- ports ------------------------------------------------------------
+    def input(
+        self,
+        topic: Topic,
+        *,
+        validate: Callable[[Any], bool] | None = None,
+        max_age_s: float = math.inf,
+        via: Any = None,
+    ) -> Latest:
+        """Subscribe a declared input into a latest-value slot that ``gather`` reads. ``validate``
+        runs on the receive thread (False: dropped and counted); ``via``: another transport
+        (the low-level link) instead of the bus."""
+        slot = Latest(validate)
+        (via or self.bus).subscribe(topic, slot)
+        self._inputs[topic] = (slot, max_age_s)
+        return slot
+
+    def output(self, topic: Topic, *, via: Any = None, **kwargs: Any) -> Any:
+        """Declare a publisher for an output that ``publish`` uses (``kwargs``: e.g. deferred)."""
+        pub = (via or self.bus).publisher(topic, **kwargs)
+        self._outputs[topic] = pub
+        return pub
+
+    def gather(self) -> dict[Topic, Message]:
+        """The inputs for ``update``: each slot's message unless none arrived or it is too old."""
+        now = time.monotonic_ns()
+        out: dict[Topic, Message] = {}
+        for topic, (slot, max_age_s) in self._inputs.items():
+            msg = slot.msg
+            if msg is not None and (max_age_s == math.inf or (now - slot.arrival_ns) * 1e-9 <= max_age_s):
+                out[topic] = msg
+        return out
+
+    def publish(self, outputs: Sequence[Output]) -> None:
+        for o in outputs:
+            self._outputs[o.topic].publish(o.msg, cause=o.cause, plan=o.plan, sim_time_s=o.sim_time_s)
 
     def extra_counters(self) -> dict[str, int]:
         """Service-specific counters added to diagnostics."""
@@ -174,6 +269,9 @@ class Service:
 
     # -- helpers ----------------------------------------------------------
     def emit_event(self, kind: int, text: str, value: float = 0.0, subject_id: int = 0, sim_time_s: float = 0.0):
+        if self.bus is None:
+            self.events_emitted.append((kind, text, value))
+            return
         ev = msgs.Event(type=kind, text=text, value=value, subject_id=subject_id)
         self._event_pub.publish(ev, sim_time_s=sim_time_s)
 
@@ -187,8 +285,27 @@ class Service:
     def stopping(self) -> bool:
         return self._stop.is_set()
 
+    def rejected_inputs(self) -> list[str]:
+        """Inputs that, since the last call, received at least ``REJECTING_MIN`` messages and
+        accepted none: the service is running but acting on nothing (all forged, stale,
+        mislabelled ...). Diagnostics then say ``inputs_rejected`` instead of a healthy state."""
+        out = []
+        for intake in self.bus.intakes if self.bus is not None else ():
+            prev = self._intake_marks.get(intake.key, (0, 0))
+            now = (intake.received, intake.accepted)
+            self._intake_marks[intake.key] = now
+            if now[0] - prev[0] >= REJECTING_MIN and now[1] == prev[1]:
+                out.append(intake.key[len(self.bus.namespace) + 1 :])
+        return out
+
     def diagnostics(self) -> msgs.Diagnostics:
-        d = msgs.Diagnostics(service=self.name, state=self.state, pid=self._process.pid)
+        rejected = self.rejected_inputs()
+        if rejected and not self._rejecting:
+            self.counters.inc("inputs_rejected")
+            self.emit_event(msgs.EventType.EVENT_FAULT, f"every input rejected on {', '.join(rejected)}")
+        self._rejecting = bool(rejected)
+        state = "inputs_rejected" if rejected and self.state == "active" else self.state
+        d = msgs.Diagnostics(service=self.name, state=state, pid=self._process.pid)
         d.loop.CopyFrom(self.stats.snapshot())
         d.realtime_scheduling = self.realtime_granted
         d.rss_mb = self._process.memory_info().rss / 2**20

@@ -37,11 +37,14 @@ import json5
 os.environ.setdefault("ZENOH_RUNTIME", "(rx: (worker_threads: 1))")
 
 import zenoh  # noqa: E402
+from google.protobuf import unknown_fields
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
 
 from shared import msgs
 from shared.counters import Counters
+from shared.msgs.bounds import bounds_checker
+from shared.ordering import ACCEPT, DROP_REASON, RESTART, RESUME, StreamTable
 from shared.topics import Topic, liveliness_key
 from shared.transport_qos import QoS
 
@@ -220,19 +223,19 @@ class DeferredSender:
 
     def __init__(self, capacity: int = DEFERRED_CAPACITY) -> None:
         self.capacity = capacity
-        self._items: collections.deque[tuple[Publisher, bytes]] = collections.deque()
+        self._items: collections.deque[tuple[Publisher, bytes, int]] = collections.deque()
         self._wake = threading.Event()
         self._busy = False  # a payload is between popleft and put
         self._closing = False
         self._thread: threading.Thread | None = None
         self._start_lock = threading.Lock()
 
-    def submit(self, pub: Publisher, payload: bytes) -> bool:
+    def submit(self, pub: Publisher, payload: bytes, seq: int = 0) -> bool:
         if self._closing or len(self._items) >= self.capacity:
             return False
         if self._thread is None:
             self._start()
-        self._items.append((pub, payload))
+        self._items.append((pub, payload, seq))
         self._wake.set()
         return True
 
@@ -255,9 +258,9 @@ class DeferredSender:
             wake.clear()
             while items:
                 self._busy = True
-                pub, payload = items.popleft()
+                pub, payload, seq = items.popleft()
                 try:
-                    pub._pub.put(payload)
+                    pub._put(payload, seq)
                     pub.sent += 1
                 except Exception:  # noqa: BLE001 - a closed session on shutdown; count, go on
                     pub.deferred_dropped += 1
@@ -308,7 +311,18 @@ class Publisher(Generic[M]):
     puts done, ``deferred_dropped`` payloads the full sender refused.
     """
 
-    __slots__ = ("_pub", "_seq", "_source", "_has_header", "_sender", "key", "topic", "sent", "deferred_dropped")
+    __slots__ = (
+        "_pub",
+        "_entity",
+        "_seq",
+        "_source",
+        "_has_header",
+        "_sender",
+        "key",
+        "topic",
+        "sent",
+        "deferred_dropped",
+    )
 
     def __init__(
         self, session: zenoh.Session, key: str, topic: Topic, source: str, sender: DeferredSender | None = None
@@ -321,6 +335,8 @@ class Publisher(Generic[M]):
             express=qos.express,
             congestion_control=qos.congestion_control,
         )
+        gid = self._pub.id
+        self._entity = f"{gid.zid}/{gid.eid}".encode()
         self._seq = 0
         self._source = source
         self._has_header = msgs.has_header(topic.msg_type)
@@ -329,6 +345,12 @@ class Publisher(Generic[M]):
         self.topic = topic
         self.sent = 0
         self.deferred_dropped = 0
+
+    @property
+    def matched(self) -> bool:
+        """Whether some subscriber matches this key now (Zenoh's matching status): what a test
+        or tool waits for instead of sleeping until the peers have met."""
+        return bool(self._pub.matching_status.matching)
 
     def publish(
         self,
@@ -346,11 +368,17 @@ class Publisher(Generic[M]):
             stamp_header(msg.header, self._seq, stamp, self._source, cause, plan, sim_time_s)
         payload = msg.SerializeToString()
         if self._sender is None:
-            self._pub.put(payload)
+            self._put(payload, self._seq)
             self.sent += 1
-        elif not self._sender.submit(self, payload):
+        elif not self._sender.submit(self, payload, self._seq):
             self.deferred_dropped += 1
         return stamp
+
+    def _put(self, payload: bytes, seq: int) -> None:
+        # the sample names its publishing entity (Intake orders sequence numbers per entity). An
+        # attachment, not zenoh's SourceInfo: reading that costs a subscriber ~6 us per sample here,
+        # reading the attachment ~1.5 us
+        self._pub.put(payload, attachment=self._entity)
 
     def put_bytes(self, payload: bytes) -> None:
         """Send pre-encoded bytes unchanged (replay, benchmarks)."""
@@ -361,13 +389,30 @@ class Publisher(Generic[M]):
         self._pub.undeclare()
 
 
+#: ordering of sequence numbers per sender stream (shared/ordering.py): a jump of more than this
+#: many messages needs evidence, as does any step back. Losses a publisher really has stay below
+#: it (a deferred sender's full queue drops 4096, a congested DROP-class topic a few thousand)
+SEQ_MAX_JUMP = 100_000
+SEQ_EVIDENCE = 3  # in-order messages that make a new stream (a restart) believable
+SEQ_MAX_STREAMS = 32  # senders tracked per topic; a flood of invented names evicts the oldest
+
+
 class Intake(Generic[M]):
     """Decodes and validates one topic's payloads and forwards good messages to ``callback(msg)``.
 
     The receive rules of every transport (Zenoh subscriber, low-level link), written once. Drops
-    (counted in ``counters`` as ``<key>:<reason>``): ``decode_error``, ``non_finite``,
-    ``duplicate``, ``out_of_order``, ``rejected`` (the callback returned False),
-    ``handler_error``. ``gap`` counts messages missing between consecutive sequence numbers.
+    (counted in ``counters`` as ``<key>:<reason>``): ``decode_error``, ``schema_mismatch`` (fields
+    this type does not have: another type's payload under its name), ``oversize`` / ``bad_shape``
+    (outside shared/msgs/bounds.py), ``non_finite``,
+    ``unstamped`` (a headered message with seq 0), ``duplicate``, ``out_of_order``, ``seq_jump``,
+    ``rejected`` (the callback returned False), ``handler_error``. ``gap`` counts messages missing
+    between consecutive sequence numbers; ``stream_restart`` / ``stream_resume`` count streams
+    adopted on consistent evidence.
+
+    Sequence numbers are ordered per sender stream (shared/ordering.py): the publishing Zenoh
+    entity when the sample names it (its attachment), else the header's ``source``. One forged or corrupted
+    sequence number is refused and cannot lock the real stream out; a stream behind or far ahead
+    is adopted only after ``SEQ_EVIDENCE`` messages that continue it in order.
     """
 
     def __init__(
@@ -384,43 +429,60 @@ class Intake(Generic[M]):
         self._callback = callback
         self._counters = counters
         self._finite = finite_checker(topic.msg_type)
+        self._bounds = bounds_checker(topic.msg_type.DESCRIPTOR)
+        self._strict = topic.msg_type.DESCRIPTOR.full_name.startswith("digitnav.")  # ours: no unknown fields
         self._check_sequence = check_sequence and msgs.has_header(topic.msg_type)
-        self._last_seq: dict[str, int] = {}
+        self._streams = StreamTable(SEQ_MAX_JUMP, SEQ_EVIDENCE, SEQ_MAX_STREAMS)
+        self._names = {r: f"{key}:{r}" for r in ("gap", "stream_restart", "stream_resume")}
         self.received = 0
         self.accepted = 0
         self.last_error = ""
 
     def reset_sequence(self) -> None:
-        """Forget the senders' last sequence numbers (their process was replaced)."""
-        self._last_seq = {}
+        """Forget the senders' streams (their process was replaced: a liveliness change)."""
+        self._streams.clear()
 
     def drop(self, reason: str, detail: str = "") -> None:
         self._counters.inc(f"{self.key}:{reason}")
         self.last_error = f"{reason}: {detail}" if detail else reason
 
-    def accept(self, payload: bytes) -> None:
-        """Decode, validate and hand on one payload (``received`` counted by the caller)."""
+    def accept(self, payload: bytes, sender: object = None) -> None:
+        """Decode, validate and hand on one payload (``received`` counted by the caller).
+        ``sender``: the transport's identity of the publishing stream (None: the header's)."""
         try:
             msg = self._cls.FromString(payload)
         except (DecodeError, ValueError, RuntimeError) as exc:
             self.drop("decode_error", str(exc))
+            return
+        if self._strict and len(unknown_fields.UnknownFieldSet(msg)):
+            # another type's payload under this type's name leaves fields this type does not have
+            self.drop("schema_mismatch")
+            return
+        bad = self._bounds(msg)
+        if bad:
+            self.drop("oversize" if ">" in bad else "bad_shape", bad)
             return
         if not self._finite(msg):
             self.drop("non_finite")
             return
         if self._check_sequence:
             h = msg.header
-            last = self._last_seq.get(h.source, 0)
             seq = h.seq
-            if seq == last:
-                self.drop("duplicate", f"seq {seq}")
+            if seq == 0:
+                self.drop("unstamped")
                 return
-            if seq < last and seq != 1:  # seq 1 = the publisher restarted
-                self.drop("out_of_order", f"seq {seq} after {last}")
-                return
-            if last and seq > last + 1:
-                self._counters.inc(f"{self.key}:gap", seq - last - 1)
-            self._last_seq[h.source] = seq
+            stream = self._streams.stream(h.source if sender is None else sender)
+            verdict = stream.check(seq)
+            if verdict != ACCEPT:
+                if verdict == RESTART:
+                    self._counters.inc(self._names["stream_restart"])
+                elif verdict == RESUME:
+                    self._counters.inc(self._names["stream_resume"])
+                else:
+                    self.drop(DROP_REASON[verdict], f"seq {seq} after {stream.last}")
+                    return
+            elif stream.gap:
+                self._counters.inc(self._names["gap"], stream.gap)
         try:
             ok = self._callback(msg)
         except Exception as exc:  # never let a handler bug kill the receive thread
@@ -454,7 +516,8 @@ class Subscriber(Intake[M]):
         if sample.encoding != self._expected_encoding:
             self.drop("wrong_schema", str(sample.encoding))
             return
-        self.accept(sample.payload.to_bytes())
+        att = sample.attachment  # set by our publishers: the publishing entity, not a payload field
+        self.accept(sample.payload.to_bytes(), None if att is None else att.to_bytes())
 
     def close(self) -> None:
         self._sub.undeclare()
@@ -514,6 +577,7 @@ class Bus:
         self.counters = Counters()
         self.publishers: list[Publisher] = []  # typed publishers, for sent counts in diagnostics
         self.subscribed: list[str] = []  # keys of typed subscriptions (Service ports checks)
+        self.intakes: list[Intake] = []  # every typed input, any transport (diagnostics: rejection)
         self._closables: list[Any] = []
         self._token: zenoh.LivelinessToken | None = None
         self._lock = threading.Lock()
@@ -541,6 +605,7 @@ class Bus:
         sub = Subscriber(self.session, key or self.key(topic.key), topic, callback, self.counters, check_sequence)
         self._closables.append(sub)
         self.subscribed.append(sub.key)
+        self.intakes.append(sub)
         return sub
 
     def latest(self, topic: Topic, *, validate: Callable[[Any], bool] | None = None, key: str | None = None) -> Latest:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from shared import msgs
+
 REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
@@ -59,14 +61,41 @@ def namespace(request) -> str:
     return f"test_{os.getpid()}_{name}"[:80]
 
 
+def robot_state(**fields: object) -> msgs.RobotState:
+    """A RobotState within its bounds (shared/msgs/bounds.py): every array at its length."""
+    m = msgs.RobotState(
+        joint_position_rad=[0.0] * 20,
+        joint_velocity_radps=[0.0] * 20,
+        gt_base_position_m=[0.0, 0.0, 1.0],
+        gt_base_quat_wxyz=[1.0, 0.0, 0.0, 0.0],
+        gt_base_linvel_world_mps=[0.0] * 3,
+        gt_base_angvel_body_radps=[0.0] * 3,
+        left_foot_force_n=[0.0] * 3,
+        right_foot_force_n=[0.0] * 3,
+    )
+    for k, v in fields.items():
+        setattr(m, k, v)
+    return m
+
+
 def wait_for(pred: Callable[[], object], timeout: float = 5.0, poll_s: float = 0.01) -> bool:
     """Poll ``pred`` until it is truthy or ``timeout`` passed; its last value decides."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if pred():
             return True
-        time.sleep(poll_s)
+        time.sleep(poll_s)  # pacing: the poll interval of this wait helper itself
     return bool(pred())
+
+
+def wait_matched(*publishers: object, timeout: float = 5.0) -> None:
+    """Wait until each publisher (ours or a raw zenoh one) has a matching subscriber: the event
+    a test needs before it publishes, instead of a fixed sleep."""
+
+    def matched(p: object) -> bool:
+        return bool(p.matched) if hasattr(p, "matched") else bool(p.matching_status.matching)
+
+    assert wait_for(lambda: all(matched(p) for p in publishers), timeout), "no subscriber matched"
 
 
 @contextlib.contextmanager

@@ -3,8 +3,9 @@
     python -m services.example [--set every_m=1.0]
 
 Ports (declared below, checked at start-up): reads ``state/pose`` and ``plan/goal``, runs at
-2 Hz, and emits an ``events/example`` line each time the robot has come ``every_m`` closer to the
-goal. Like every service it also gets a liveliness token, heartbeats, 1 Hz diagnostics, clean
+2 Hz, and publishes an Event on ``example/progress`` each time the robot has come ``every_m``
+closer to the goal. Its decisions are one pure ``update(inputs, t_s)``, tested without Zenoh.
+Like every service it also gets a liveliness token, heartbeats, 1 Hz diagnostics, clean
 SIGINT/SIGTERM handling and the common CLI (``--config``, ``--set``, ``--namespace``, ...).
 """
 
@@ -12,11 +13,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 from shared import msgs, topics
-from shared.service import Ports, Service, run_service
+from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service, run_service
+from shared.topics import Topic
 from shared.transport import Bus
+from shared.transport_qos import QoS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,30 +32,34 @@ class ExampleConfig:
             raise ValueError(f"every_m: expected a finite number > 0, got {self.every_m}")
 
 
+#: this service's own output (a service may define topics nobody else uses next to itself)
+PROGRESS = Topic("example/progress", msgs.Event, QoS.EVENTS)
+
+
 class ProgressService(Service):
     name = "example"
-    ports = Ports(inputs=(topics.BASE_POSE, topics.GOAL), outputs=(), rate="2 Hz")
+    ports = Ports(inputs=(topics.BASE_POSE, topics.GOAL), outputs=(PROGRESS,), rate="2 Hz")
 
-    def __init__(self, bus: Bus, config: ExampleConfig) -> None:
-        super().__init__(bus, 2.0)  # a fixed-rate loop: step() twice a second
+    def __init__(self, bus: Bus | None, config: ExampleConfig) -> None:
+        super().__init__(bus, 2.0)  # a fixed-rate loop: gather, update, publish twice a second
         self.config = config
         self.reported_m = math.inf  # the distance of the last report
 
-    def configure(self) -> None:  # wire the ports and allocate; no work here
-        self.pose = self.bus.latest(topics.BASE_POSE)
-        self.goal = self.bus.latest(topics.GOAL)
+    def configure(self) -> None:  # wire the declared ports; no work here
+        self.input(topics.BASE_POSE, max_age_s=1.0)  # an older pose is no news
+        self.input(topics.GOAL)
+        self.output(PROGRESS)
 
-    def step(self, tick: int, t_s: float) -> None:
-        pose, goal = self.pose.fresh(1.0), self.goal.msg
+    def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
+        pose, goal = inputs.get(topics.BASE_POSE), inputs.get(topics.GOAL)
         if pose is None or goal is None:
-            return  # nothing fresh to report on: skip this tick
+            return NO_OUTPUT  # nothing fresh to report on: skip this tick
         d = math.hypot(goal.x_m - pose.x_m, goal.y_m - pose.y_m)
-        if d <= self.reported_m - self.config.every_m or (d < self.config.every_m <= self.reported_m):
-            self.reported_m = d
-            self.emit_event(msgs.EventType.EVENT_INFO, f"{d:.1f} m to the goal", d, sim_time_s=pose.header.sim_time_s)
-
-    def extra_counters(self) -> dict[str, int]:
-        return {"reported_cm": 0 if math.isinf(self.reported_m) else int(self.reported_m * 100)}
+        if not (d <= self.reported_m - self.config.every_m or d < self.config.every_m <= self.reported_m):
+            return NO_OUTPUT
+        self.reported_m = d
+        ev = msgs.Event(type=msgs.EventType.EVENT_INFO, text=f"{d:.1f} m to the goal", value=d)
+        return (Output(PROGRESS, ev, cause=pose.header, sim_time_s=pose.header.sim_time_s),)
 
 
 def main(argv: list[str] | None = None) -> int:

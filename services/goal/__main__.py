@@ -15,10 +15,11 @@ import argparse
 import math
 import sys
 import time
+from collections.abc import Sequence
 
 from services.goal.ids import new_goal_id
 from shared import msgs, topics
-from shared.service import Ports, Service, base_argparser
+from shared.service import Inputs, Output, Ports, Service, base_argparser
 from shared.transport import Bus, TransportError
 
 
@@ -26,24 +27,24 @@ class GoalService(Service):
     name = "goal"
     ports = Ports(inputs=(topics.GOAL,), outputs=(topics.GOAL,), rate="1 Hz")
 
-    def __init__(self, bus: Bus, goal: msgs.Goal) -> None:
+    def __init__(self, bus: Bus | None, goal: msgs.Goal) -> None:
         super().__init__(bus, 1.0)
         self.goal = goal
 
     def configure(self) -> None:
-        self.pub = self.bus.publisher(topics.GOAL)
-        self.bus.subscribe(topics.GOAL, self._on_goal)
+        self.output(topics.GOAL)
+        # adopted on receive, not in update(): a newer goal between two ticks is never missed
+        self.input(topics.GOAL, validate=self.adopt)
 
-    def _on_goal(self, g: msgs.Goal) -> bool:
-        if g.header.source == self.bus.name:
-            return True
+    def adopt(self, g: msgs.Goal) -> bool:
+        """Take a goal with a higher id than ours (ours coming back is ignored)."""
         if g.goal_id > self.goal.goal_id:
             self.goal = msgs.Goal(x_m=g.x_m, y_m=g.y_m, tolerance_m=g.tolerance_m, goal_id=g.goal_id)
             self.counters.inc("goals_adopted")
         return True
 
-    def step(self, tick: int, t_s: float) -> None:
-        self.pub.publish(self.goal)
+    def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
+        return (Output(topics.GOAL, self.goal),)  # latched by repetition
 
 
 def main(argv: list[str] | None = None) -> int:

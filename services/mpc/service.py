@@ -11,14 +11,14 @@ status), never on Zenoh's receive thread.
 Failure behaviour: no fresh path -> walk toward the goal with the barrier on
 (MpcCore goal_fallback); goal reached -> STOP; no gait status for
 ``gait_timeout_s`` -> nothing is published (the WBC then walks in place and stands);
-simulation time going backwards (a restarted sim) -> the plan state is reset and the goal
-taken again.
+simulation time going backwards consistently (3 gait statuses in a row: a restarted sim) ->
+the plan state is reset and the goal taken again; a single status out of line is ignored.
 """
 
 from __future__ import annotations
 
 import math
-import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,12 +27,16 @@ from services.mpc.config import MpcConfig
 from services.mpc.core import CrowdInput, MpcCore, PathInput, RobotStepState, StepCommandOut, StepMode
 from shared import msgs, topics
 from shared.limits import load_limits
-from shared.service import Ports, Service
+from shared.ordering import JUMP, OUT_OF_ORDER, RESTART, OrderedStream
+from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service
 from shared.transport import Bus
 
 DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
 GAIT_TIMEOUT_S = 0.5
-SIM_RESTART_BACKSTEP_S = 0.5  # sim time this far behind the last gait status: a new world
+#: gait-status sim time: a step back, or a jump of more than this, needs 3 statuses in a row that
+#: continue it (a restarted sim; one forged status must not reset the plan)
+SIM_TIME_MAX_JUMP_S = 5.0
+SIM_TIME_EVIDENCE = 3
 
 _MODE = {
     StepMode.TRACK_PATH: msgs.StepMode.STEP_TRACK_PATH,
@@ -80,21 +84,22 @@ class MpcService(Service):
         rate="every step + 10 Hz",
     )
 
-    def __init__(self, bus: Bus, config: MpcConfig) -> None:
+    def __init__(self, bus: Bus | None, config: MpcConfig) -> None:
         super().__init__(bus, None, budget_s=0.003, nominal_period_s=1.0 / config.service.replan_rate_hz)
         self.config = config
         self.core = MpcCore(load_limits(), config)
         self._goal_key: tuple[int, float, float] | None = None
         self._path_hdr: msgs.Header | None = None
         self._step_msg = msgs.StepCommand()
-        self._last_sim_t = -math.inf
+        self._sim_time = OrderedStream(SIM_TIME_MAX_JUMP_S, SIM_TIME_EVIDENCE)
+        self.last_output: StepCommandOut | None = None  # the last decision's full result
 
     def configure(self) -> None:
-        self.gait = self.bus.latest(topics.GAIT, validate=self._wake_on_gait)
-        self.path = self.bus.latest(topics.PATH, validate=self._valid_path)
-        self.crowd = self.bus.latest(topics.CROWD, validate=msgs.crowd_is_consistent)
-        self.goal = self.bus.latest(topics.GOAL)
-        self.step_pub = self.bus.publisher(topics.STEP_COMMAND)
+        self.input(topics.GAIT, validate=self._wake_on_gait, max_age_s=GAIT_TIMEOUT_S)
+        self.input(topics.PATH, validate=self._valid_path)
+        self.input(topics.CROWD, validate=msgs.crowd_is_consistent)
+        self.input(topics.GOAL)
+        self.output(topics.STEP_COMMAND)
 
     # -- validation on receive (False -> dropped and counted) --------------------
     def _wake_on_gait(self, g: msgs.GaitStatus) -> bool:
@@ -107,44 +112,42 @@ class MpcService(Service):
     def _valid_path(p: msgs.Path) -> bool:
         return 0 < len(p.x_m) == len(p.y_m) and p.dt_s > 0
 
-    # -- loop ---------------------------------------------------------------------
-    def update(self) -> StepCommandOut | None:
-        """One planning decision from the latest inputs (callable from tests)."""
-        g = self.gait.fresh(GAIT_TIMEOUT_S)
-        if g is None:
-            return None
-        state = step_state_from_gait(g)
+    # -- the decision -------------------------------------------------------------
+    def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
+        """One planning decision: a StepCommand when one is due (pure; tests call it directly).
+        No fresh gait status (``GAIT_TIMEOUT_S``) or no goal: nothing."""
+        g = inputs.get(topics.GAIT)
+        state = step_state_from_gait(g) if g is not None else None
         if state is None:
-            return None
-        if state.time_s < self._last_sim_t - SIM_RESTART_BACKSTEP_S:
+            return NO_OUTPUT
+        verdict = self._sim_time.check(state.time_s)
+        if verdict == RESTART:  # a consistent run of gait statuses from behind: a new world
             self.core.reset()
             self._goal_key = None  # set the (latched) goal again
             self._path_hdr = None
             self.counters.inc("sim_restarts")
-        self._last_sim_t = state.time_s
-        self._sync_goal()
+        elif verdict in (OUT_OF_ORDER, JUMP):
+            self.counters.inc("gait_time_refused")  # one status from another timeline: ignored
+            return NO_OUTPUT
+        self._sync_goal(inputs.get(topics.GOAL))
         if self.core.goal is None:
             self.counters.inc("no_goal")
-            return None
-        self._sync_inputs()
+            return NO_OUTPUT
+        self._sync_inputs(inputs.get(topics.PATH), inputs.get(topics.CROWD))
         to_touchdown = (1.0 - state.step_phase) * self.core.T if not state.standing else math.inf
         if not self.core.due(state.time_s, state.step_index, to_touchdown):
-            return None
-        t0 = time.monotonic_ns()
-        missed = self.stats.gap_missed(t0)
+            return NO_OUTPUT
         out = self.core.step(state)
-        self._publish(out, g)
-        self.stats.record(t0, time.monotonic_ns(), missed=missed)
         if out.infeasible:
             self.counters.inc("infeasible")
         if out.yielding:
             self.counters.inc("yielding")
         if out.solver_failed:
             self.counters.inc("solver_failed")
-        return out
+        self.last_output = out
+        return (self._message(out, g),)
 
-    def _sync_goal(self) -> None:
-        goal = self.goal.msg
+    def _sync_goal(self, goal: msgs.Goal | None) -> None:
         if goal is None:
             return
         key = (goal.goal_id, goal.x_m, goal.y_m)
@@ -152,20 +155,18 @@ class MpcService(Service):
             self._goal_key = key
             self.core.set_goal(goal.x_m, goal.y_m, goal.tolerance_m or None)
 
-    def _sync_inputs(self) -> None:
-        p = self.path.msg
+    def _sync_inputs(self, p: msgs.Path | None, c: msgs.CrowdState | None) -> None:
         if p is not None and p.header is not self._path_hdr:
             self._path_hdr = p.header
             xy = np.column_stack((np.asarray(p.x_m), np.asarray(p.y_m)))
             self.core.set_path(PathInput(stamp_s=p.header.sim_time_s, xy_m=xy, dt_s=p.dt_s))
-        c = self.crowd.msg
         if c is not None:
             pos = np.column_stack((np.asarray(c.x_m), np.asarray(c.y_m))) if len(c.x_m) else np.zeros((0, 2))
             vel = np.column_stack((np.asarray(c.vx_mps), np.asarray(c.vy_mps))) if len(c.x_m) else np.zeros((0, 2))
             self.core.set_crowd(CrowdInput(stamp_s=c.header.sim_time_s, pos_m=pos, vel_mps=vel))
 
-    def _publish(self, out: StepCommandOut, gait: msgs.GaitStatus) -> None:
-        m = self._step_msg
+    def _message(self, out: StepCommandOut, gait: msgs.GaitStatus) -> Output:
+        m = self._step_msg  # reused: the transport serialises it before the next decision
         m.mode = _MODE[out.mode]
         m.sagittal_velocity_mps = out.sagittal_velocity_mps
         m.heading_change_rad = out.heading_change_rad
@@ -182,4 +183,4 @@ class MpcService(Service):
         m.solve_time_us = out.solve_time_us
         m.sqp_iterations = out.sqp_iterations
         m.pedestrians_considered = out.pedestrians_considered
-        self.step_pub.publish(m, cause=gait.header, plan=self._path_hdr, sim_time_s=gait.header.sim_time_s)
+        return Output(topics.STEP_COMMAND, m, cause=gait.header, plan=self._path_hdr, sim_time_s=gait.header.sim_time_s)

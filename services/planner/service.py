@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import collections
 import threading
-import time
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -33,10 +33,15 @@ from services.planner.config import PlannerServiceConfig
 from services.planner.service_core import PlannerCore, PlannerCoreConfig
 from shared import msgs, topics
 from shared.limits import load_limits
-from shared.service import Ports, Service
+from shared.ordering import JUMP, OUT_OF_ORDER, RESTART, OrderedStream
+from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service
 from shared.transport import Bus
 
 HISTORY_LEN = 8
+#: pose sim time: a step back, or a jump of more than this, needs 3 poses in a row that continue
+#: it (a restarted sim); a single pose out of line is refused
+POSE_TIME_MAX_JUMP_S = 5.0
+POSE_TIME_EVIDENCE = 3
 
 
 def sway_free_position(samples: np.ndarray, t_now_s: float, window_s: float) -> np.ndarray:
@@ -64,7 +69,7 @@ class PlannerService(Service):
         rate="2.5 Hz (sim time)",
     )
 
-    def __init__(self, bus: Bus, config: PlannerServiceConfig) -> None:
+    def __init__(self, bus: Bus | None, config: PlannerServiceConfig) -> None:
         limits = load_limits()
         super().__init__(bus, None, budget_s=0.05, nominal_period_s=limits.step_time_s)
         self.period_s = limits.step_time_s
@@ -76,41 +81,47 @@ class PlannerService(Service):
         self._cycle_s = 2.0 * limits.step_time_s
         self._poses: collections.deque = collections.deque()
         self._poses_lock = threading.Lock()
+        self._pose_time = OrderedStream(POSE_TIME_MAX_JUMP_S, POSE_TIME_EVIDENCE)
         self.people: dict[int, collections.deque] = {}
         self.people_seen_s: dict[int, float] = {}
-        self._model_name = ""
-
-    def configure(self) -> None:
         torch.set_num_threads(1)
-        model = self.config.resolved_model()
+        model = config.resolved_model()
         if not model.is_file():
             raise ValueError(f"planner model not found: {model}")
         self.core = PlannerCore(
             PlannerCoreConfig(
                 model_path=model,
-                num_samples=self.config.num_samples,
-                seed=self.config.seed,
-                max_neighbours=self.config.max_neighbours,
-                robot_timeout_s=self.config.pose_timeout_s,
-                crowd_timeout_s=self.config.crowd_timeout_s,
+                num_samples=config.num_samples,
+                seed=config.seed,
+                max_neighbours=config.max_neighbours,
+                robot_timeout_s=config.pose_timeout_s,
+                crowd_timeout_s=config.crowd_timeout_s,
             )
         )
         self._model_name = model.name
-        self.pose = self.bus.latest(topics.BASE_POSE, validate=self._on_pose)
-        self.crowd = self.bus.latest(topics.CROWD, validate=msgs.crowd_is_consistent)
-        self.goal = self.bus.latest(topics.GOAL)
-        self.path_pub = self.bus.publisher(topics.PATH)
+
+    def configure(self) -> None:
+        self.input(topics.BASE_POSE, validate=self._on_pose)
+        self.input(topics.CROWD, validate=msgs.crowd_is_consistent)
+        self.input(topics.GOAL)
+        self.output(topics.PATH)
 
     def _on_pose(self, p: msgs.BasePose) -> bool:
         t = p.header.sim_time_s
+        verdict = self._pose_time.check(t)
+        if verdict in (OUT_OF_ORDER, JUMP):
+            return False  # one pose from another timeline: refused (counted), never acted on
+        restarted = verdict == RESTART  # poses from behind, consistently: the sim restarted
         with self._poses_lock:
-            if self._poses and t < self._poses[-1][0]:
-                self._poses.clear()  # the sim restarted (time went back)
+            if restarted:
+                self._poses.clear()
             self._poses.append((t, p.x_m, p.y_m, p.vx_mps, p.vy_mps))
             while self._poses and self._poses[0][0] < t - 1.5 * self._cycle_s:
                 self._poses.popleft()
-        if self._next_tick_s is None or t + 1e-9 >= self._next_tick_s or t < self._next_tick_s - 10 * self.period_s:
-            # first pose, a tick boundary, or the sim restarted (time went back)
+        if self._next_tick_s is None or t + 1e-9 >= self._next_tick_s or restarted:
+            # first pose, a tick boundary, or a new world
+            if restarted:
+                self.counters.inc("sim_restarts")
             self._next_tick_s = t + self.period_s
             self._tick_time_s = t
             self.wake()
@@ -134,17 +145,15 @@ class PlannerService(Service):
             del self.people[pid]
             del self.people_seen_s[pid]
 
-    def update(self) -> msgs.Path | None:
-        """One planning cycle from the latest inputs (callable from tests)."""
-        pose = self.pose.msg
+    def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
+        """One planning cycle at the pose's time: a Path, or nothing without a goal or a fresh
+        robot pose (pure; tests call it directly)."""
+        pose = inputs.get(topics.BASE_POSE)
         if pose is None:
-            return None
-        t_s = pose.header.sim_time_s
-        crowd = self.crowd.msg
+            return NO_OUTPUT
+        crowd = inputs.get(topics.CROWD)
         self._sample_histories(pose, crowd, t_s)
-        goal = self.goal.msg
-        t0 = time.monotonic_ns()
-        missed = self.stats.gap_missed(t0)
+        goal = inputs.get(topics.GOAL)
         crowd_hist = [np.asarray(h, dtype=float) for h in self.people.values()]
         robot = np.asarray(self.robot_hist, dtype=float)
         path, samples, scores = self.core.step(
@@ -157,17 +166,18 @@ class PlannerService(Service):
         )
         if scores.goal_missing:
             self.counters.inc("no_goal")
-            return None
+            return NO_OUTPUT
         if scores.fallback:
             # No plan possible (robot pose stale): publish nothing, so the MPC's path
             # timeout switches it to its goal-directed fallback with the barrier on.
             self.counters.inc(f"fallback_{scores.fallback}")
-            return None
-        m = self._publish(path, samples, scores, goal, crowd, t_s)
-        self.stats.record(t0, time.monotonic_ns(), missed=missed)
-        return m
+            return NO_OUTPUT
+        if scores.dropped_people:
+            self.counters.inc("dropped_people", scores.dropped_people)
+        m = self._message(path, samples, scores, goal, t_s)
+        return (Output(topics.PATH, m, cause=crowd.header if crowd is not None else None, sim_time_s=t_s),)
 
-    def _publish(self, path, samples, scores, goal, crowd, t_s: float) -> msgs.Path:
+    def _message(self, path, samples, scores, goal, t_s: float) -> msgs.Path:
         # A fresh message per plan (2.5 Hz): upb never frees the sub-messages of a reused one
         # (``del samples[:]`` + ``add()`` grew the planner ~10 KB/s in the hour-long soak).
         m = msgs.Path(model=self._model_name)
@@ -184,7 +194,4 @@ class PlannerService(Service):
         m.goal_x_m, m.goal_y_m = goal.x_m, goal.y_m
         m.neighbours = scores.num_neighbours
         m.inputs_stale = scores.robot_stale or scores.crowd_stale
-        if scores.dropped_people:
-            self.counters.inc("dropped_people", scores.dropped_people)
-        self.path_pub.publish(m, cause=crowd.header if crowd is not None else None, sim_time_s=t_s)
         return m

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import collections
 import sys
+from collections.abc import Sequence
 
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from shared import msgs, topics
-from shared.service import Ports, Service, run_service
+from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service, run_service
 from shared.transport import Bus
 
 FOOTSTEPS_KEPT = 40
@@ -41,32 +42,34 @@ class VizService(Service):
         rate="5 Hz",
     )
 
-    def __init__(self, bus: Bus) -> None:
+    def __init__(self, bus: Bus | None) -> None:
         super().__init__(bus, 5.0)
         self.footsteps: collections.deque = collections.deque(maxlen=FOOTSTEPS_KEPT)
         self._last_step_index = -1
 
     def configure(self) -> None:
-        self.path = self.bus.latest(topics.PATH)
-        self.step_cmd = self.bus.latest(topics.STEP_COMMAND)
-        self.bus.subscribe(topics.GAIT, self._on_gait)
-        self.pub = self.bus.publisher(topics.PLAN_SCENE)
+        self.input(topics.PATH)
+        self.input(topics.STEP_COMMAND)
+        # every step's foothold, on receive: a 5 Hz update would miss steps
+        self.input(topics.GAIT, validate=self.note_footstep)
+        self.output(topics.PLAN_SCENE)
 
-    def _on_gait(self, g: msgs.GaitStatus) -> None:
+    def note_footstep(self, g: msgs.GaitStatus) -> bool:
         if g.step_index != self._last_step_index and len(g.stance_foot_position_m) == 3:
             self._last_step_index = g.step_index
             self.footsteps.append((g.stance_foot_position_m[0], g.stance_foot_position_m[1]))
+        return True
 
-    def build(self) -> SceneUpdate:
+    def build(self, inputs: Inputs) -> SceneUpdate:
         m = SceneUpdate()
-        path = self.path.msg
+        path = inputs.get(topics.PATH)
         if path is not None:
             e = m.entities.add(id="path", frame_id="world")
             _line(e, path.x_m, path.y_m, 0.02, 0.05, (0.1, 0.8, 0.2, 1.0))
             s = m.entities.add(id="samples", frame_id="world")
             for sample in path.samples:
                 _line(s, sample.x_m, sample.y_m, 0.01, 0.01, (0.6, 0.6, 0.6, 0.5))
-        step = self.step_cmd.msg
+        step = inputs.get(topics.STEP_COMMAND)
         if step is not None and len(step.horizon_x_m):
             e = m.entities.add(id="horizon", frame_id="world")
             _line(e, step.horizon_x_m, step.horizon_y_m, 0.9, 0.03, (0.2, 0.4, 1.0, 1.0))
@@ -86,10 +89,9 @@ class VizService(Service):
                 c.color.r, c.color.g, c.color.b, c.color.a = 0.1, 0.1, 0.5, 0.8
         return m
 
-    def step(self, tick: int, t_s: float) -> None:
-        scene = self.build()
-        if scene.entities:
-            self.pub.publish(scene)
+    def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
+        scene = self.build(inputs)
+        return (Output(topics.PLAN_SCENE, scene),) if scene.entities else NO_OUTPUT
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -38,7 +39,8 @@ from services.wbc.gait import GaitMode as CtrlMode
 from services.wbc.rt_guard import RtGuard
 from shared import msgs, topics
 from shared.lowlevel import LowLevelLink
-from shared.service import Ports, Service
+from shared.ordering import JUMP, OUT_OF_ORDER, RESTART, OrderedStream
+from shared.service import Inputs, Output, Ports, Service
 from shared.transport import Bus
 
 
@@ -64,6 +66,14 @@ def controller_command(
     return "step_commands_at_rest", None
 
 
+#: admit_state's verdicts
+ADMITTED, REJECTED_SHAPE, REJECTED_TICK, SKIPPED_STALE = "admitted", "rejected_shape", "rejected_tick", "skipped_stale"
+#: robot-state ticks: a jump of more than 2 s of ticks, or any step back, needs 3 states in a row
+#: that continue it (an outage of the WBC itself, or a restarted sim)
+TICK_MAX_JUMP = 2000
+TICK_EVIDENCE = 3
+
+
 class WbcService(Service):
     name = "wbc"
     ports = Ports(
@@ -73,19 +83,17 @@ class WbcService(Service):
         rate="each state (1 kHz)",
     )
 
-    def __init__(self, bus: Bus, config: WbcConfig, realtime: bool = False) -> None:
+    def __init__(self, bus: Bus | None, config: WbcConfig, realtime: bool = False) -> None:
         super().__init__(
             bus, None, budget_s=config.service.budget_us * 1e-6, realtime=realtime, nominal_period_s=1e-3
         )  # states arrive at 1 kHz
         self.config = config
         self.controller = WalkingController(config.walking)
-        self._link: LowLevelLink | None = None
-
-    def configure(self) -> None:
         self.controller.configure()
-        age = self.config.service.max_state_age_s
-        self._max_state_age_ns = int(age * 1e9) if (self.realtime_requested and age > 0) else 0
-        self._guard = RtGuard(self.config.service.rt_guard) if self._max_state_age_ns else None
+        self._link: LowLevelLink | None = None
+        age = config.service.max_state_age_s
+        self._max_state_age_ns = int(age * 1e9) if (realtime and age > 0) else 0
+        self._guard = RtGuard(config.service.rt_guard) if self._max_state_age_ns else None
         nj = rm.NUM_JOINTS
         self._q = np.zeros(nj)
         self._dq = np.zeros(nj)
@@ -98,26 +106,33 @@ class WbcService(Service):
         self._cmd.torque_nm.extend([0.0] * nj)
         self._gait = msgs.GaitStatus()
         # gait status is paced in simulation time so lockstep runs publish the same sequence
-        self._gait_period_s = 1.0 / self.config.service.gait_status_rate_hz
+        self._gait_period_s = 1.0 / config.service.gait_status_rate_hz
         self._last_gait_t = -math.inf
         self._last_step_count = -1
         self._step_cmd: msgs.StepCommand | None = None
         self._step_cmd_arrival_ns = 0
         self._step_cmd_forwarded_seq = 0
-        self._last_tick = -1
+        self._ticks = OrderedStream(TICK_MAX_JUMP, TICK_EVIDENCE)
+        self._ticks_seen = False
+        self._sim_gone = False
+        self._sim_came_back = False  # set on the liveliness thread, acted on by the state thread
+        self._inputs_now: dict = {}  # reused each tick: the 1 kHz path allocates nothing it can keep
+
+    def configure(self) -> None:
         # the 1 kHz pair: over the low-level link to the sim, or over Zenoh like the rest
         self._link = LowLevelLink(self.bus, "sim", self.config.link) if self.config.link.enabled else None
-        ports = self._link or self.bus
-        self.cmd_pub = ports.publisher(topics.JOINT_COMMAND)
+        self.output(topics.JOINT_COMMAND, via=self._link)
         # telemetry from the real-time loop: put on the Bus's sender thread (never waits here)
-        rt = self.realtime_requested
-        self.gait_pub = self.bus.publisher(topics.GAIT, deferred=rt)
+        self.output(topics.GAIT, deferred=self.realtime_requested)
         self.bus.subscribe(topics.STEP_COMMAND, self._on_step_command)
-        ports.subscribe(topics.ROBOT_STATE, self._on_state)
+        (self._link or self.bus).subscribe(topics.ROBOT_STATE, self._on_state)
+        # a restarted sim may re-send one tick until it is answered (no in-order evidence): its
+        # liveliness token going and coming back is the evidence
+        self.bus.watch_alive(self._on_sim_alive, pattern="sim")
         if self._link is not None:
             self._link.start_receiver()  # before Service.run promotes the process's threads
 
-    # -- inputs -----------------------------------------------------------------
+    # -- inputs (receive threads) -------------------------------------------------
     def _on_step_command(self, cmd: msgs.StepCommand) -> bool:
         if abs(cmd.heading_change_rad) > math.pi or abs(cmd.sagittal_velocity_mps) > 3.0:
             return False  # out of any physical range: dropped and counted as rejected
@@ -126,7 +141,33 @@ class WbcService(Service):
         return True
 
     def _on_state(self, state: msgs.RobotState) -> bool:
+        """The trigger: admit the state, run ``update`` inline (no hand-off), publish."""
         t0 = time.monotonic_ns()
+        verdict = self.admit_state(state, t0)
+        if verdict != ADMITTED:
+            return verdict == SKIPPED_STALE  # a stale state was valid, just too old to act on
+        missed = self.stats.gap_missed(t0)
+        inputs = self._inputs_now
+        inputs[topics.ROBOT_STATE] = state
+        cmd = self._step_cmd
+        if cmd is not None and (t0 - self._step_cmd_arrival_ns) * 1e-9 > self.config.service.step_command_timeout_s:
+            if cmd.header.seq != self._step_cmd_forwarded_seq:
+                self.counters.inc("step_command_stale")
+                self._step_cmd_forwarded_seq = cmd.header.seq
+            cmd = None
+        if cmd is None:
+            inputs.pop(topics.STEP_COMMAND, None)
+        else:
+            inputs[topics.STEP_COMMAND] = cmd
+        self.publish(self.update(inputs, state.header.sim_time_s))
+        self.stats.record(t0, time.monotonic_ns(), missed=missed)
+        return True
+
+    def admit_state(self, state: msgs.RobotState, now_ns: int) -> str:
+        """Whether a received state is acted on: ``ADMITTED``, ``REJECTED_SHAPE`` (counted drop)
+        ``REJECTED_TICK`` (a tick from another timeline, counted) or ``SKIPPED_STALE`` (real time
+        only: older than ``max_state_age_s``, counted; it feeds the real-time guard). Ticks going
+        back consistently are a restarted sim: the gait resets."""
         nj = rm.NUM_JOINTS
         if (
             len(state.joint_position_rad) != nj
@@ -139,19 +180,39 @@ class WbcService(Service):
             or len(state.right_foot_force_n) != 3
         ):
             self.counters.inc("state_bad_shape")
-            return False
-        if state.tick < self._last_tick:
-            self._on_sim_restart()
-        self._last_tick = state.tick
+            return REJECTED_SHAPE
+        if self._sim_came_back:  # the sim's liveliness went and came back: a new process
+            self._sim_came_back = False
+            self._ticks.reset()
+            if self._ticks_seen:
+                self._on_sim_restart()
+        verdict = self._ticks.check(state.tick)
+        self._ticks_seen = True
+        if verdict == RESTART:
+            self._on_sim_restart()  # a consistent run of ticks from behind: a new world
+        elif verdict in (OUT_OF_ORDER, JUMP):
+            # one state from another timeline (forged, or a stray old one) is not acted on: a
+            # restart needs TICK_EVIDENCE states that continue each other (shared/ordering.py)
+            self.counters.inc("state_tick_refused")
+            return REJECTED_TICK
+        # DUPLICATE: the sim re-sends its state until it has a command (lockstep, first tick)
         if self._max_state_age_ns:
-            stale = t0 - state.header.stamp_ns > self._max_state_age_ns
-            change = self._guard.observe(t0, stale)
+            stale = now_ns - state.header.stamp_ns > self._max_state_age_ns
+            change = self._guard.observe(now_ns, stale)
             if change:
                 self._on_guard_change(change, state.header.sim_time_s)
             if stale:
                 self.counters.inc("state_stale_skipped")
-                return True
-        missed = self.stats.gap_missed(t0)
+                return SKIPPED_STALE
+        return ADMITTED
+
+    # -- the decision -------------------------------------------------------------
+    def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
+        """One controller tick on an admitted state: the joint command for its tick, plus the gait
+        status when due (25 Hz in sim time, and at every touchdown). ``plan/step`` is present
+        only while the newest step command is fresh; a new one is forwarded once."""
+        t0 = time.monotonic_ns()  # telemetry only (the gait status's compute time)
+        state = inputs[topics.ROBOT_STATE]
         # list() first: upb hands a repeated field to numpy element by element (6 us for 20
         # values here, 4 us via a list); this runs 1000 times a second
         self._q[:] = list(state.joint_position_rad)
@@ -162,19 +223,25 @@ class WbcService(Service):
         self._angvel[:] = list(state.gt_base_angvel_body_radps)
         self._fz[0] = state.left_foot_force_n[2]
         self._fz[1] = state.right_foot_force_n[2]
-        self._forward_step_command(t0)
-        t_s = state.header.sim_time_s
+        step_cmd = inputs.get(topics.STEP_COMMAND)
+        if step_cmd is not None:
+            self._step_cmd = step_cmd  # the command in force (the receive hook set it already live)
+            self._forward_step_command(step_cmd)
         tau = self.controller.step(t_s, self._q, self._dq, self._pos, self._quat, self._linvel, self._angvel, self._fz)
         cmd = self._cmd
         cmd.torque_nm[:] = tau.tolist()  # 2 us; assigning the ndarray converts element by element (5 us)
         cmd.for_tick = state.tick
-        self.cmd_pub.publish(
-            cmd, cause=state.header, plan=self._step_cmd.header if self._step_cmd else None, sim_time_s=t_s
-        )
-        t1 = time.monotonic_ns()
-        self.stats.record(t0, t1, missed=missed)
-        self._maybe_publish_gait(t1, t_s, state, (t1 - t0) / 1e3)
-        return True
+        plan = self._step_cmd.header if self._step_cmd else None
+        out = Output(topics.JOINT_COMMAND, cmd, cause=state.header, plan=plan, sim_time_s=t_s)
+        gait = self._gait_status(t_s, state, (time.monotonic_ns() - t0) / 1e3)
+        return (out,) if gait is None else (out, gait)
+
+    def _on_sim_alive(self, _service: str, alive: bool) -> None:
+        if not alive:
+            self._sim_gone = True
+        elif self._sim_gone:
+            self._sim_gone = False
+            self._sim_came_back = True
 
     def _on_guard_change(self, change: int, sim_time_s: float) -> None:
         g = self._guard
@@ -197,20 +264,14 @@ class WbcService(Service):
         self._last_step_count = -1
         self.counters.inc("sim_restarts")
 
-    def _forward_step_command(self, now_ns: int) -> None:
-        cmd = self._step_cmd
-        if cmd is None or cmd.header.seq == self._step_cmd_forwarded_seq:
-            return
-        if self._guard is not None and self._guard.degraded:
-            # the loop is losing real time: walk in place, then stand (rt_guard.py)
-            self._step_cmd_forwarded_seq = cmd.header.seq
-            self.counters.inc("step_command_held_rt")
-            return
-        if (now_ns - self._step_cmd_arrival_ns) * 1e-9 > self.config.service.step_command_timeout_s:
-            self.counters.inc("step_command_stale")
-            self._step_cmd_forwarded_seq = cmd.header.seq
+    def _forward_step_command(self, cmd: msgs.StepCommand) -> None:
+        if cmd.header.seq == self._step_cmd_forwarded_seq:
             return
         self._step_cmd_forwarded_seq = cmd.header.seq
+        if self._guard is not None and self._guard.degraded:
+            # the loop is losing real time: walk in place, then stand (rt_guard.py)
+            self.counters.inc("step_command_held_rt")
+            return
         outcome, command = controller_command(
             cmd,
             self.controller.gait.step_count,
@@ -221,11 +282,11 @@ class WbcService(Service):
         if command is not None:
             self.controller.set_step_command(*command)
 
-    def _maybe_publish_gait(self, now_ns: int, t_s: float, state: msgs.RobotState, compute_us: float) -> None:
+    def _gait_status(self, t_s: float, state: msgs.RobotState, compute_us: float) -> Output | None:
         st = self.controller.status
         stepped = st.step_count != self._last_step_count
         if not stepped and t_s - self._last_gait_t < self._gait_period_s - 1e-9:
-            return
+            return None
         self._last_step_count = st.step_count
         self._last_gait_t = t_s
         dyn = self.controller.dyn
@@ -251,7 +312,7 @@ class WbcService(Service):
         g.commanded_heading_change_rad = cmd.heading_change_rad if cmd else 0.0
         g.torque_saturation = st.saturated_joints / rm.NUM_JOINTS
         g.compute_time_us = compute_us
-        self.gait_pub.publish(g, cause=state.header, sim_time_s=t_s)
+        return Output(topics.GAIT, g, cause=state.header, sim_time_s=t_s)
 
     def extra_counters(self) -> dict[str, int]:
         st = self.controller.status

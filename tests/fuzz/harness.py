@@ -55,6 +55,7 @@ class FakeSample:
 
     encoding: zenoh.Encoding
     payload: _Payload
+    attachment: None = None  # a publisher that does not name itself: ordered by header.source
 
     @classmethod
     def of(cls, inp: Input) -> FakeSample:
@@ -111,7 +112,8 @@ class Feeder:
     def outcome(self, before_drops: Counter[str], before_delivered: int) -> tuple[str | None, str]:
         """(the single outcome or None, a description) since the snapshot."""
         new = self._drops() - before_drops
-        new.pop("gap", None)  # not a drop: counts messages missing before a delivered one
+        for note in ("gap", "stream_restart", "stream_resume"):  # not drops: notes on a delivered one
+            new.pop(note, None)
         got = len(self.delivered) - before_delivered
         events = sum(new.values()) + got
         if events != 1:

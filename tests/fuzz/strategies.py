@@ -25,6 +25,7 @@ from google.protobuf.message import Message
 from hypothesis import strategies as st
 
 from shared import topics
+from shared.msgs.bounds import BOUNDS
 from shared.topics import Topic
 
 FD = FieldDescriptor
@@ -40,7 +41,18 @@ TOPICS: tuple[Topic, ...] = (
     topics.BASE_POSE,
     topics.heartbeat("wbc"),  # the launcher's watchdog subscribes to every service's heartbeat
 )
-DROPS = ("wrong_schema", "decode_error", "non_finite", "duplicate", "out_of_order")
+DROPS = (
+    "wrong_schema",
+    "decode_error",
+    "schema_mismatch",
+    "oversize",
+    "bad_shape",
+    "non_finite",
+    "unstamped",
+    "duplicate",
+    "out_of_order",
+    "seq_jump",
+)
 ANY = frozenset({"delivered", *DROPS})
 NON_FINITE = (math.nan, math.inf, -math.inf)
 
@@ -87,20 +99,27 @@ def _scalar(f: FieldDescriptor) -> st.SearchStrategy[Any]:
 
 
 def _fields(descriptor: Descriptor, max_len: int, depth: int) -> st.SearchStrategy[dict[str, Any]]:
+    """Field values within the published bounds (shared/msgs/bounds.py is the spec: a field
+    with a minimum length is always present, at least that long)."""
     parts: dict[str, st.SearchStrategy[Any]] = {}
+    required: dict[str, st.SearchStrategy[Any]] = {}
+    bounds = BOUNDS.get(descriptor.full_name, {})
     for f in descriptor.fields:
+        lo, hi = bounds.get(f.name, (0, max_len))
         if f.type == FD.TYPE_MESSAGE:
             if depth > 2:
                 continue
-            inner = _fields(f.message_type, max_len, depth + 1)
-            elem: st.SearchStrategy[Any] = inner
+            elem: st.SearchStrategy[Any] = _fields(f.message_type, max_len, depth + 1)
+        elif f.type == FD.TYPE_STRING:
+            elem = st.text(max_size=min(hi, 12))
         else:
             elem = _scalar(f)
         if f.is_repeated:
-            parts[f.name] = st.lists(elem, max_size=max_len)
+            strategy = st.lists(elem, min_size=lo, max_size=max(lo, min(hi, max_len)))
+            (required if lo else parts)[f.name] = strategy
         else:
             parts[f.name] = st.none() | elem
-    return st.fixed_dictionaries({}, optional=parts)
+    return st.fixed_dictionaries(required, optional=parts)
 
 
 def _fill(msg: Message, values: dict[str, Any]) -> None:
@@ -126,6 +145,15 @@ def valid_message(draw: st.DrawFn, cls: type[Message], max_len: int = 8) -> Mess
     msg = cls()
     _fill(msg, draw(_fields(cls.DESCRIPTOR, max_len, 0)))
     msg.header.seq = draw(st.integers(1, U64))
+    return msg
+
+
+def minimal_valid(cls: type[Message]) -> Message:
+    """The smallest message of ``cls`` within its bounds (zeros at every minimum length)."""
+    msg = cls()
+    for name, (lo, _hi) in BOUNDS.get(cls.DESCRIPTOR.full_name, {}).items():
+        if lo:
+            getattr(msg, name).extend([0.0] * lo)
     return msg
 
 
@@ -184,30 +212,43 @@ def other_type(draw: st.DrawFn, topic: Topic, relabel: bool) -> Case:
 
 @st.composite
 def huge(draw: st.DrawFn, topic: Topic, source: str, max_len: int) -> Case:
+    """Past a published bound (thousands of elements, or a long string): refused as oversize."""
     msg = draw(valid_message(topic.msg_type, max_len=4))
     msg.header.source = source
+    bounds = BOUNDS.get(msg.DESCRIPTOR.full_name, {})
     repeated = [f for f in msg.DESCRIPTOR.fields if f.is_repeated and f.type == FD.TYPE_DOUBLE]
-    if not repeated:  # Goal, BasePose: a long string instead
+    if not repeated:  # Goal, BasePose, Heartbeat: a long string instead
         msg.header.source = source + "x" * draw(st.integers(1000, max_len))
     else:
-        n = draw(st.integers(1000, max_len))
         value = draw(finite_doubles())
         for f in draw(st.lists(st.sampled_from(repeated), min_size=1, max_size=3, unique=True)):
-            getattr(msg, f.name).extend([value] * n)
-    return _one(topic, msg.SerializeToString(), {"delivered"})
+            n = bounds[f.name][1] + draw(st.integers(1, max_len))
+            field = getattr(msg, f.name)
+            field.extend([value] * (n - len(field)))
+    return _one(topic, msg.SerializeToString(), {"oversize"})
 
 
-def expected_sequence(seqs: list[int]) -> list[str]:
-    """The documented rule: same seq = duplicate; lower seq (except 1, a restart) = out_of_order."""
-    last, out = 0, []
+def expected_sequence(seqs: list[int], max_jump: int = 100_000, evidence: int = 3) -> list[str]:
+    """The documented rule (shared/ordering.py), modelled here on its own: a value up to
+    ``max_jump`` ahead is delivered; the last value again is a duplicate; a value behind (or too
+    far ahead) is refused until ``evidence`` values in a row continue it, and the last of those
+    is delivered (a restart)."""
+    last, cand, run, out = None, None, 0, []
     for s in seqs:
-        if s == last:
-            out.append("duplicate")
-        elif s < last and s != 1:
-            out.append("out_of_order")
-        else:
+        if last is None or last < s <= last + max_jump:
             out.append("delivered")
             last = s
+            continue
+        if s == last:
+            out.append("duplicate")
+            continue
+        run = run + 1 if cand is not None and cand < s <= cand + max_jump else 1
+        cand = s
+        if run >= evidence:
+            out.append("delivered")
+            last, cand = s, None
+        else:
+            out.append("out_of_order" if s < last else "seq_jump")
     return out
 
 

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
 
 import pytest
@@ -15,9 +14,10 @@ from hypothesis import strategies as st
 from shared import msgs, topics
 from shared.topics import Topic
 from shared.transport import Bus, encoding_for
+from tests.conftest import wait_for, wait_matched
 from tests.fuzz.harness import FakeSample, Feeder, isolated_session
 from tests.fuzz.run import fuzz_type
-from tests.fuzz.strategies import TOPICS, Case, Input, fuzz_case
+from tests.fuzz.strategies import TOPICS, Case, Input, fuzz_case, minimal_valid
 
 CI_PER_TYPE = 300
 ZENOH_CASES_PER_TYPE = 30
@@ -39,9 +39,9 @@ def test_header_sim_time_and_overflowing_sums_are_judged_exactly() -> None:
     session = isolated_session()
     feeder = Feeder(topics.JOINT_COMMAND, session)
     try:
-        bad = msgs.JointCommand(torque_nm=[1.0])
+        bad = msgs.JointCommand(torque_nm=[1.0] * 20)
         bad.header.seq, bad.header.source, bad.header.sim_time_s = 1, "a", math.nan
-        big = msgs.JointCommand(torque_nm=[1e308, 1e308])
+        big = msgs.JointCommand(torque_nm=[1e308] * 20)
         big.header.seq, big.header.source = 1, "b"
         for m in (bad, big):
             feeder.sub._on_sample(sample_of(m))
@@ -81,25 +81,21 @@ def test_fuzz_through_a_real_zenoh_session(router_endpoint: str, namespace: str)
     with Bus("fuzz-sub", namespace=namespace) as sub_bus, Bus("fuzzer", namespace=namespace) as pub_bus:
         subs = {t.schema: sub_bus.subscribe(t, got[t.schema].append) for t in TOPICS}
         pubs = {t.schema: pub_bus.session.declare_publisher(pub_bus.key(t.key)) for t in TOPICS}
-        deadline = time.monotonic() + 5
-        while not all(p.matching_status.matching for p in pubs.values()) and time.monotonic() < deadline:
-            time.sleep(0.01)
+        wait_matched(*pubs.values())
         for t in TOPICS:
             for case in cases[t.schema]:
                 reference[t.schema].feed(case)
                 for inp in case.inputs:
                     pubs[t.schema].put(inp.payload, encoding=encoding_for(inp.schema))
                     sent += 1
-            sentinel = t.msg_type()
+            sentinel = minimal_valid(t.msg_type)
             sentinel.header.seq, sentinel.header.source = 1, "sentinel"
             pubs[t.schema].put(sentinel.SerializeToString(), encoding=encoding_for(t.schema))
-        deadline = time.monotonic() + 10
-        while sum(s.received for s in subs.values()) < sent + len(TOPICS) and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_for(lambda: sum(s.received for s in subs.values()) >= sent + len(TOPICS), 10, poll_s=0.02)
         received = {k: s.received for k, s in subs.items()}
         drops: Counter[str] = Counter()
         for k, v in sub_bus.counters.items():
-            if not k.endswith(":gap"):
+            if not k.endswith((":gap", ":stream_restart", ":stream_resume")):  # notes, not drops
                 drops[k.split(":", 1)[1]] += v
     want_drops: Counter[str] = Counter()
     for schema, ref in reference.items():

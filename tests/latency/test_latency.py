@@ -167,7 +167,7 @@ def test_live_capture(router_endpoint: str, namespace: str, tmp_path: Path) -> N
             state = msgs.RobotState(tick=i)
             state_pub.publish(state)
             cmd_pub.publish(msgs.JointCommand(for_tick=i), cause=state.header)
-            time.sleep(0.002)
+            time.sleep(0.002)  # pacing: a 500 Hz state/command stream, as a loop would send it
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:

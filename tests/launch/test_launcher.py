@@ -13,6 +13,7 @@ import pytest
 from shared import topics
 from shared.config import ConfigError
 from shared.transport import Bus
+from tests.conftest import wait_for, wait_matched
 from tools.launch.launcher import Launcher
 from tools.launch.spec import load_launch
 
@@ -78,10 +79,9 @@ max_restarts = 1
         pid = second.pid
         os.killpg(pid, signal.SIGKILL)
         # the loss is seen through liveliness, then the policy restarts it
-        end = time.monotonic() + 10
-        while time.monotonic() < end and not (second.restarts == 1 and launcher.alive.get("second")):
-            launcher.poll()
-            time.sleep(0.05)
+        assert wait_for(
+            lambda: (launcher.poll(), second.restarts == 1 and launcher.alive.get("second"))[1], 10, poll_s=0.05
+        )
         assert second.restarts == 1 and second.pid != pid
         assert launcher.alive.get("second")
         assert "second" in launcher.lost_at
@@ -111,19 +111,17 @@ def test_sigstopped_service_is_reported_stalled_then_resumed(tmp_path, worker_mo
     launcher = Launcher(load_launch(path), tmp_path / "logs", namespace=namespace, quiet=True)
     try:
         launcher.start()
-        time.sleep(0.5)
+        # its events reach the watcher, and it has judged w healthy: now a silence is a stall
+        wait_matched(launcher._events)
+        assert wait_for(lambda: launcher.health.healthy().get("w") is True)
         pid = launcher.process("w").pid
         t_stop = time.monotonic()
         os.killpg(pid, signal.SIGSTOP)
         try:
-            end = time.monotonic() + 5
-            while time.monotonic() < end and not any(t == "stalled:w" for _, t in events):
-                time.sleep(0.005)
+            wait_for(lambda: any(t == "stalled:w" for _, t in events), 5, poll_s=0.005)
         finally:
             os.killpg(pid, signal.SIGCONT)
-        end = time.monotonic() + 5
-        while time.monotonic() < end and not any(t == "resumed:w" for _, t in events):
-            time.sleep(0.01)
+        wait_for(lambda: any(t == "resumed:w" for _, t in events), 5)
         texts = [t for _, t in events]
         assert "stalled:w" in texts and "resumed:w" in texts
         assert texts.index("stalled:w") < texts.index("resumed:w")

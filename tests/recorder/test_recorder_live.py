@@ -19,7 +19,7 @@ from shared.mcap_io import McapFile, header_of, read_messages
 from shared.topics import Topic
 from shared.transport import Bus
 from shared.transport_qos import QoS
-from tests.recorder.util import REPO, start_recorder, stop, wait_subscribed
+from tests.recorder.util import REPO, start_recorder, stop, wait_received, wait_subscribed
 
 BLOCKING_STATE = Topic("state/robot", msgs.RobotState, QoS.TELEMETRY)  # BLOCK: the test counts every message
 
@@ -35,7 +35,7 @@ def test_records_everything_and_counts_bad_payloads(router_endpoint: str, namesp
             h = msgs.RobotState(tick=i)
             good.publish(h)
             cmd.publish(msgs.JointCommand(torque_nm=[0.1] * 4, for_tick=i))
-            time.sleep(0.001)
+            time.sleep(0.001)  # pacing: commands are CONTROL (DROP): a rate, not a burst the link sheds
         bad = bus.raw_publisher(bus.key("state/robot"), "digitnav.RobotState", QoS.TELEMETRY)
         bad.put(b"\xff\xff\xff\xff not protobuf")
         # wrong type on a known key, and its field 1 is not a Header: recorded, counted bad_header
@@ -45,7 +45,7 @@ def test_records_everything_and_counts_bad_payloads(router_endpoint: str, namesp
         bus.session.put(bus.key("raw/empty"), b"")
         # heartbeats are excluded by configuration (counted, not recorded)
         bus.publisher(topics.heartbeat("test")).publish(msgs.Heartbeat(service="test"))
-        time.sleep(0.5)
+        wait_received(bus, 2 * 50 + 5)  # everything above but the (excluded) heartbeat has landed
     finally:
         out, err = stop(rec)
         bus.close()
@@ -106,7 +106,7 @@ def test_sigkill_then_recover_loses_at_most_one_chunk(router_endpoint: str, name
             while sent < due:
                 pub.publish(msg)
                 sent += 1
-            time.sleep(0.001)
+            time.sleep(0.001)  # pacing: publish at rate_hz on a 1 ms grid
         rec.send_signal(signal.SIGKILL)  # mid-stream: the publisher is still going at full rate
         rec.wait(timeout=10)
         sent_at_kill = sent

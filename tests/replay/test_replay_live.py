@@ -14,7 +14,8 @@ from shared.mcap_io import read_messages
 from shared.topics import Topic
 from shared.transport import Bus
 from shared.transport_qos import QoS
-from tests.recorder.util import REPO, start_recorder, stop, wait_subscribed
+from tests.conftest import wait_for
+from tests.recorder.util import REPO, start_recorder, stop, wait_received, wait_subscribed
 
 STATE = Topic("state/robot", msgs.RobotState, QoS.TELEMETRY)
 COMMAND = Topic("cmd/joint", msgs.JointCommand, QoS.TELEMETRY)
@@ -35,8 +36,8 @@ def record_sample(namespace: str, outdir: Path) -> Path:
                 c = msgs.JointCommand(for_tick=i, torque_nm=[0.5] * 8)
                 c.header.cause_stamp_ns = stamp
                 cmd.publish(c)
-            time.sleep(0.002)
-        time.sleep(0.3)
+            time.sleep(0.002)  # pacing: states at 500 Hz, the recording's timing
+        wait_received(bus, 240)
     finally:
         _, err = stop(rec)
         bus.close()
@@ -67,19 +68,22 @@ def test_replay_into_remapped_namespace_reproduces_the_sequence(
                 got.append((key, str(sample.encoding), sample.payload.to_bytes()))
 
     bus.raw_subscribe(f"{target}/**", on_sample)
-    time.sleep(0.3)  # the subscription reaches the router before the replay starts publishing
+    expected = [(m.topic.replace(namespace, target, 1), m.zenoh_encoding, m.data) for m in recorded]
     try:
+        # the subscription reaches the router before the replay starts publishing: another
+        # session (as the replay will be) sees it
+        with Bus("probe", namespace=target) as probe:
+            wait_subscribed(probe, probe.key("state/robot"))
         done = subprocess.run(
             [sys.executable, "-m", "services.replay", str(path), "--remap", f"{namespace}/={target}/",
              "--exclude", "*/diag/*", "--rate", "2", "--clock-hz", "50"],
             cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True, text=True, timeout=60,
         )  # fmt: skip
-        time.sleep(0.3)
+        assert done.returncode == 0, done.stderr
+        assert wait_for(lambda: len(got) >= len(expected)), (len(got), len(expected))
     finally:
         bus.close()
-    assert done.returncode == 0, done.stderr
     assert "published 240 messages" in done.stdout
-    expected = [(m.topic.replace(namespace, target, 1), m.zenoh_encoding, m.data) for m in recorded]
     for key in {k for k, _, _ in expected}:  # per key: exactly the recorded bytes, in order
         assert [x for x in got if x[0] == key] == [x for x in expected if x[0] == key]
     assert got == expected  # and across keys: both are CONTROL priority, so one ordered stream

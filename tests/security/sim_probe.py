@@ -2,9 +2,11 @@
 
     python -m tests.security.sim_probe --config FILE [--namespace digit]
 
-Prints ``READY`` once subscribed; on a line ``report`` on stdin prints one JSON
-object (commands delivered by ``header.source``, the tags seen in ``for_tick``,
-drop counters, its own listening TCP ports and the peers it has) and exits.
+Prints ``READY`` once subscribed; on a line ``count`` on stdin prints one JSON object with
+the tags seen in ``for_tick`` so far and goes on (what a test polls instead of sleeping until
+the commands have landed); on a line ``report`` prints one JSON object (commands delivered by
+``header.source``, the tags seen in ``for_tick``, drop counters, its own listening TCP ports
+and the peers it has) and exits.
 """
 
 from __future__ import annotations
@@ -44,7 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         bus.subscribe(topics.JOINT_COMMAND, on_command)
         print("READY", flush=True)
         for line in sys.stdin:
-            if line.strip() == "report":
+            if line.strip() == "count":
+                print(json.dumps({"by_tag": {str(k): v for k, v in dict(by_tag).items()}}), flush=True)
+            elif line.strip() == "report":
                 break
         report: dict[str, Any] = {
             "by_source": dict(by_source),

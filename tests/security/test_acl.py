@@ -23,10 +23,12 @@ import psutil
 import pytest
 import zenoh
 
+import robot_model as rm
 from shared import msgs, topics
 from shared.transport import Bus, Publisher, TransportError
 from shared.transport import free_loopback_port as free_port
 from shared.transport_qos import QoS
+from tests.conftest import wait_for
 from tests.security.conftest import SecureNet
 from tests.security.procs import Child
 from tests.security.sim_probe import TAG
@@ -47,16 +49,21 @@ def start_sim(net: SecureNet, config: Path, name: str = "sim_probe") -> Child:
 
 
 def wait_matching(pub: Publisher, timeout_s: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pub._pub.matching_status.matching:
-            return True
-        time.sleep(0.01)
-    return False
+    return wait_for(lambda: pub.matched, timeout_s)
+
+
+def wait_delivered(sim: Child, tag: int, n: int, timeout_s: float = 10.0) -> bool:
+    """Until the sim has received ``n`` commands tagged ``tag`` (it answers ``count``)."""
+    return wait_for(lambda: sim.request_json("count")["by_tag"].get(str(tag), 0) >= n, timeout_s, poll_s=0.05)
+
+
+def wait_denied(net: SecureNet, before: Any, user: str, key: str, n: int, timeout_s: float = 10.0) -> bool:
+    """Until the router has logged ``n`` denied puts of ``user`` on ``key`` since ``before``."""
+    return wait_for(lambda: (net.denials() - before).get((user, "Put", "ingress", key), 0) >= n, timeout_s, 0.05)
 
 
 def command(tag: int, i: int) -> msgs.JointCommand:
-    return msgs.JointCommand(torque_nm=[0.1 * tag] * 30, for_tick=tag * TAG + i)
+    return msgs.JointCommand(torque_nm=[0.1 * tag] * rm.NUM_JOINTS, for_tick=tag * TAG + i)
 
 
 def spoofed(i: int) -> bytes:
@@ -133,8 +140,11 @@ def test_only_wbc_joint_commands_reach_the_sim(secure_net: SecureNet) -> None:
                 wrong_right.publish(command(1, i))
                 wrong_right.put_bytes(spoofed(i))
                 bypass_pub.publish(command(4, i))
-            time.sleep(0.0005)
-        time.sleep(0.5)  # let the last messages land
+            time.sleep(0.0005)  # pacing: a command stream at about the WBC's rate, not a burst
+        # every legitimate command landed, and the router decided (refused) every intruder put:
+        # nothing of theirs can still be on its way to the sim
+        assert wait_delivered(sim, 0, N_LEGIT), "legitimate WBC commands did not all arrive"
+        assert wait_denied(net, before, "mpc", CMD_KEY, 3 * N_INTRUDER), "the router did not refuse every intruder"
         report = sim.request_json("report")
     finally:
         for bus in opened:
@@ -176,8 +186,12 @@ def test_replay_identity_cannot_publish_into_the_robot_namespace(secure_net: Sec
                 own.publish(msgs.RobotState(tick=1))
                 for pub in into_robot:
                     pub.put_bytes(pub.topic.msg_type().SerializeToString())
-                time.sleep(0.001)
-            time.sleep(0.5)
+                time.sleep(0.001)  # pacing: a replay streams at a rate, not in one burst
+            # all 50 sandboxed states arrived and the router refused every put into digit/: none
+            # of those can still be on its way to the monitor
+            assert wait_for(lambda: seen.get("replay/state/robot", 0) >= 50)
+            for key in ("digit/state/robot", "digit/cmd/joint"):
+                assert wait_denied(net, before, "replay", key, 50), f"router did not refuse {key}"
     print(f"\nreplay sandbox: keys seen by the monitor {seen}")
     assert seen.get("replay/state/robot") == 50
     assert not [k for k in seen if k.startswith("digit/")], f"replay reached the robot namespace: {seen}"
@@ -217,7 +231,7 @@ def test_pitfall_a_listening_consumer_is_bypassable(secure_net: SecureNet) -> No
             assert wait_matching(pub)
             for i in range(1, 21):
                 pub.publish(command(4, i))
-            time.sleep(0.3)
+            assert wait_delivered(sim, 4, 20), "expected the bypass to work on a listening peer"
             report = sim.request_json("report")
     finally:
         sim.stop()
@@ -232,9 +246,10 @@ def test_liveliness_works_for_the_launcher_and_tokens_are_per_identity(secure_ne
         with Bus("wbc", config=secure_net.config("wbc")) as wbc, Bus("sim", config=secure_net.config("mpc")) as fake:
             wbc.declare_alive()
             fake.declare_alive()  # mpc's login declaring digit/alive/sim
-            deadline = time.monotonic() + 3
-            while "wbc" not in seen and time.monotonic() < deadline:
-                time.sleep(0.02)
-            time.sleep(0.2)
+            # canary: then its own token on the same session; once the launcher sees it, the
+            # router has already decided on the forged one declared before
+            canary = fake.session.liveliness().declare_token(fake.key("alive/mpc"))
+            assert wait_for(lambda: "wbc" in seen and "mpc" in seen, 5)
+            canary.undeclare()
     assert "wbc" in seen
     assert "sim" not in seen, f"a token under another identity's name got through: {seen}"

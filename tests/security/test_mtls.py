@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -15,7 +14,9 @@ from shared import msgs, topics
 from shared.transport import Bus, TransportError
 from shared.transport import free_loopback_port as free_port
 from shared.zenoh.secure.make_credentials import Credentials, generate, make_tls
+from tests.conftest import wait_for
 from tests.security.procs import Child
+from tests.security.sim_probe import TAG
 from tests.security.test_acl import JOINT_COMMAND, command, wait_matching
 
 
@@ -72,7 +73,10 @@ def test_mtls_certificate_must_match_the_login(tls_net: Credentials, tmp_path: P
             for i in range(1, 51):
                 legit.publish(command(0, i))
                 fake.publish(command(2, i))
-            time.sleep(0.5)
+            # the impostor matches no subject: it never learns the sim's subscription, so its puts
+            # have no route (and the router would refuse them); the WBC's, sent interleaved, land
+            assert wait_for(lambda: sum(c.for_tick < TAG for c in got) >= 50), len(got)
+            assert not fake.matched
     ticks = sorted(c.for_tick for c in got)
     print(f"\nmTLS: delivered {len(ticks)} (all from the wbc: {ticks == list(range(1, 51))})")
     assert ticks == list(range(1, 51))

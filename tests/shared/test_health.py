@@ -17,7 +17,7 @@ from shared.health import (
 )
 from shared.service import Service
 from shared.transport import Bus
-from tests.conftest import running
+from tests.conftest import running, wait_for, wait_matched
 
 
 class Ticker(Service):
@@ -32,7 +32,7 @@ class Ticker(Service):
 
     def step(self, tick: int, t_s: float) -> None:
         if tick == self.hang_at:
-            time.sleep(self.hang_s)
+            time.sleep(self.hang_s)  # simulated hang: the loop is stuck while the process stays up
 
 
 class Recorder:
@@ -44,15 +44,14 @@ class Recorder:
         with self.lock:
             self.changes.append((time.monotonic(), name, healthy, silence_s))
 
+    def hits(self, healthy: bool) -> list[tuple[float, str, bool, float]]:
+        with self.lock:
+            return [c for c in self.changes if c[2] is healthy]
+
     def wait_for(self, healthy: bool, timeout_s: float = 5.0) -> tuple[float, str, bool, float] | None:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            with self.lock:
-                hit = [c for c in self.changes if c[2] is healthy]
-            if hit:
-                return hit[-1]
-            time.sleep(0.005)
-        return None
+        wait_for(lambda: self.hits(healthy), timeout_s, poll_s=0.005)
+        hit = self.hits(healthy)
+        return hit[-1] if hit else None
 
 
 @pytest.mark.realtime
@@ -66,7 +65,10 @@ def test_stopped_service_is_reported_stalled(router_endpoint, namespace):
             first = seen.wait_for(True)
             assert first is not None and first[1] == "ticker"
             assert not monitor.stale("ticker")
-            time.sleep(0.3)
+            # a later heartbeat arrives while it runs, and it stays healthy meanwhile
+            first_ns = monitor._last_ns["ticker"]
+            assert wait_for(lambda: monitor._last_ns["ticker"] != first_ns)
+            assert not monitor.stale("ticker") and seen.hits(False) == []
             t_stop = time.monotonic()
         stalled = seen.wait_for(False)
         assert stalled is not None and stalled[1] == "ticker"
@@ -92,9 +94,7 @@ def test_hung_loop_withholds_heartbeats_and_resumes(router_endpoint, namespace):
         with running(svc):
             assert seen.wait_for(True) is not None
             assert seen.wait_for(False, timeout_s=5.0) is not None
-            end = time.monotonic() + 5.0
-            while time.monotonic() < end and len(seen.changes) < 3:
-                time.sleep(0.01)
+            wait_for(lambda: len(seen.changes) >= 3)
             kinds = [c[2] for c in seen.changes]
             assert kinds[:3] == [True, False, True]  # healthy, stalled while hung, healthy again
             assert svc.counters.get("heartbeat_withheld") > 0
@@ -113,16 +113,23 @@ def test_heartbeat_carries_progress_and_foreign_names_are_dropped(router_endpoin
     # a heartbeat that claims to be another service on the watched key is rejected and counted
     fake = intruder.publisher(topics.heartbeat("ticker"))
     svc = Ticker(Bus("ticker", namespace=namespace, router=router_endpoint))
+    rejected = f"{watcher.key('health/ticker')}:rejected"
     try:
+        t0 = time.monotonic()
         with running(svc):
-            time.sleep(1.1)
+            assert wait_for(lambda: sum(b.service == "ticker" for b in beats) >= 4)
+            elapsed = time.monotonic() - t0
+            wait_matched(fake)
             fake.publish(msgs.Heartbeat(service="someone-else"))
-            time.sleep(0.2)
-        assert len(beats) >= 4  # a service without --realtime beats at 4 Hz
+            assert wait_for(lambda: watcher.counters.get(rejected) >= 1)
+        # a service without --realtime beats at 4 Hz: 4 beats took at least 3 periods, and no
+        # more arrived than that rate allows in the time it ran
+        assert elapsed >= 3 * HEARTBEAT_PERIOD_OTHER_S * 0.9
+        assert sum(b.service == "ticker" for b in beats) <= (time.monotonic() - t0) / HEARTBEAT_PERIOD_OTHER_S + 2
         assert {b.period_s for b in beats if b.service == "ticker"} == {HEARTBEAT_PERIOD_OTHER_S}
         cycles = [b.loop_cycles for b in beats if b.service == "ticker"]
         assert cycles == sorted(cycles) and cycles[-1] > cycles[0]
-        assert watcher.counters.get(f"{watcher.key('health/ticker')}:rejected") == 1
+        assert watcher.counters.get(rejected) == 1
         assert monitor.seen("ticker")
     finally:
         monitor.close()
@@ -164,18 +171,17 @@ def test_timeout_follows_the_heartbeat_period_and_a_forged_period_is_dropped(rou
     senders = [Bus(name, namespace=namespace, router=router_endpoint) for name in ("fast", "slow", "forged")]
     try:
         fast, slow, forged = (b.publisher(topics.heartbeat(b.name)) for b in senders)
-        time.sleep(0.3)
+        wait_matched(fast, slow, forged)
         fast.publish(msgs.Heartbeat(service="fast", period_s=HEARTBEAT_PERIOD_S))
         slow.publish(msgs.Heartbeat(service="slow", period_s=HEARTBEAT_PERIOD_OTHER_S))
         forged.publish(msgs.Heartbeat(service="forged", period_s=1e9))
-        end = time.monotonic() + 5.0
-        while time.monotonic() < end and not (monitor.seen("fast") and monitor.seen("slow")):
-            time.sleep(0.01)
+        rejected = f"{watcher.key('health/*')}:rejected"
+        assert wait_for(lambda: monitor.seen("fast") and monitor.seen("slow"))
+        assert wait_for(lambda: watcher.counters.get(rejected) >= 1)  # the forged one was handled
         assert monitor.timeout_s("fast") == pytest.approx(STALL_TIMEOUT_S)
         assert monitor.timeout_s("slow") == pytest.approx(STALL_PERIODS * HEARTBEAT_PERIOD_OTHER_S)
-        time.sleep(0.1)
         assert not monitor.seen("forged")
-        assert watcher.counters.get(f"{watcher.key('health/*')}:rejected") == 1
+        assert watcher.counters.get(rejected) == 1
     finally:
         for b in senders:
             b.close()

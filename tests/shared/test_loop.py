@@ -44,14 +44,15 @@ def test_fixed_rate_loop_does_not_drift():
 
 
 def test_overrun_is_counted_and_schedule_skips_ahead():
+    clock = _FakeClock()
     ticks = []
 
     def step(k, t):
         ticks.append(k)
         if k == 5:
-            time.sleep(0.035)  # 3.5 periods at 100 Hz
+            clock.t += 35_000_000  # this step costs 3.5 periods at 100 Hz
 
-    loop = FixedRateLoop(100.0, step)
+    loop = FixedRateLoop(100.0, step, clock=clock)
     loop.run(max_ticks=15)
     s = loop.stats
     assert s.overruns >= 1 and s.missed >= 1

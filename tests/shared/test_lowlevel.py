@@ -3,6 +3,7 @@ receive rules an attacker tries first, restarts, and the recorder's batched copy
 
 from __future__ import annotations
 
+import select
 import socket
 import time
 
@@ -11,7 +12,7 @@ import pytest
 from shared import msgs, topics
 from shared.lowlevel import LinkConfig, LowLevelLink, parse_address, schema_tag
 from shared.transport import Bus
-from tests.conftest import wait_for
+from tests.conftest import wait_for, wait_matched
 
 
 def command(n: int = 20) -> msgs.JointCommand:
@@ -77,11 +78,12 @@ def test_a_stranger_socket_cannot_inject(ends):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         for _ in range(100):
             s.sendto(schema_tag(topics.JOINT_COMMAND) + forged.SerializeToString(), (host, port))
-    time.sleep(0.1)
-    assert sim.poll() == 0 and got == []
-    # the legitimate peer still gets through
+    # canary: the legitimate peer sends after the stranger; once its command is read, the forged
+    # datagrams would have been read before it: none of them reached the socket
     wbc.publisher(topics.JOINT_COMMAND).publish(command())
     assert wait_for(lambda: (sim.poll() or True) and len(got) == 1)
+    assert [m.header.seq for m in got] == [1] and sim.received == 1
+    assert sim.poll() == 0 and len(got) == 1
 
 
 def _raw_from_peer(wbc: LowLevelLink, data: bytes) -> None:
@@ -169,8 +171,8 @@ def test_everything_sent_reaches_the_batch_topic(ends, router_endpoint, namespac
     obs = Bus("observer", namespace=namespace)
     batches: list[msgs.Batch] = []
     obs.subscribe(topics.batch_of(topics.JOINT_COMMAND), batches.append)
-    time.sleep(0.3)
     pub = wbc.publisher(topics.JOINT_COMMAND)
+    wait_matched(pub._batch_pub)
     stamps = [pub.publish(command()) for _ in range(10)]  # 2 full batches of 4 + 2 pending
     wbc.close_inputs()
     try:
@@ -198,7 +200,8 @@ def test_poll_reports_when_a_datagram_arrived_not_when_it_was_read(ends):
     sim.subscribe(topics.JOINT_COMMAND, lambda m: arrivals.append(sim.arrival_ns))
     t_send = time.monotonic_ns()
     wbc.publisher(topics.JOINT_COMMAND).publish(command())
-    time.sleep(0.05)
+    assert select.select([sim.sock], [], [], 5.0)[0], "the datagram never arrived"
+    time.sleep(0.05)  # timing under test: the loop reads it 50 ms after it arrived
     t_read = time.monotonic_ns()
     assert sim.poll() == 1
     assert t_send <= arrivals[0] < t_send + 20_000_000 < t_read  # within 20 ms of the send, before the read

@@ -65,3 +65,28 @@ def test_one_crowd_shape_rule_for_every_consumer():
     # the services apply this rule, not one of their own
     for cls in (MpcService, PlannerService):
         assert not hasattr(cls, "_valid_crowd"), cls
+
+
+def test_every_repeated_field_and_string_has_a_bound():
+    import robot_model as rm
+    from shared.msgs.bounds import NUM_JOINTS, unbounded_fields
+
+    assert NUM_JOINTS == rm.NUM_JOINTS
+    missing = [f for name, cls in msgs.MESSAGE_TYPES.items() if name.startswith("digitnav.")
+               for f in unbounded_fields(cls.DESCRIPTOR)]  # fmt: skip
+    assert missing == []
+
+
+def test_bounds_refuse_oversize_and_short_shapes_nested_included():
+    from shared.msgs.bounds import bounds_checker
+
+    check = bounds_checker(msgs.StepCommand.DESCRIPTOR)
+    assert check(msgs.StepCommand(horizon_x_m=[0.0] * 9)) == ""
+    assert check(msgs.StepCommand(horizon_x_m=[0.0] * 10**6)) == "horizon_x_m>64"  # the attack of issue 14
+    path = msgs.Path(x_m=[0.0] * 8)
+    path.samples.add(x_m=[0.0] * 65)
+    assert bounds_checker(msgs.Path.DESCRIPTOR)(path) == "x_m>64"
+    assert bounds_checker(msgs.JointCommand.DESCRIPTOR)(msgs.JointCommand(torque_nm=[0.0] * 3)) == "torque_nm<20"
+    h = msgs.Goal()
+    h.header.source = "x" * 65
+    assert bounds_checker(msgs.Goal.DESCRIPTOR)(h) == "source>64"

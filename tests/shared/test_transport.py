@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import pytest
 
 from shared import msgs, topics
 from shared.transport import Bus, TransportError, load_zenoh_config, schema_of
-from tests.conftest import wait_for
+from tests.conftest import robot_state, wait_for, wait_matched
 
 
 @pytest.fixture
@@ -22,10 +21,8 @@ def pair(router_endpoint, namespace):
     b.close()
 
 
-def state_msg(n=20):
-    m = msgs.RobotState()
-    m.joint_position_rad.extend([0.0] * n)
-    return m
+def state_msg():
+    return robot_state()
 
 
 def test_typed_delivery_fills_header(pair):
@@ -33,7 +30,7 @@ def test_typed_delivery_fills_header(pair):
     got = []
     b.subscribe(topics.ROBOT_STATE, got.append)
     pub = a.publisher(topics.ROBOT_STATE)
-    time.sleep(0.3)
+    wait_matched(pub)
     cause = msgs.Header(seq=41, stamp_ns=123)
     for _ in range(3):
         pub.publish(state_msg(), cause=cause, sim_time_s=1.5)
@@ -75,13 +72,13 @@ def test_bad_inputs_are_dropped_and_counted(pair):
     wrong_schema = a.raw_publisher(key, "digitnav.JointCommand")
     no_schema = a.raw_publisher(key, None)
     raw = a.raw_publisher(key, "digitnav.RobotState")
-    time.sleep(0.3)
+    wait_matched(good, wrong_schema, no_schema, raw)
     good.publish(state_msg())
     bad = state_msg()
     bad.joint_position_rad[3] = float("nan")
     good.publish(bad)
     inf = state_msg()
-    inf.gt_base_position_m.extend([0, 0, float("inf")])
+    inf.gt_base_position_m[2] = float("inf")
     good.publish(inf)
     wrong_schema.put(state_msg().SerializeToString())
     no_schema.put(b"hello")
@@ -89,10 +86,13 @@ def test_bad_inputs_are_dropped_and_counted(pair):
     dup = state_msg()
     dup.header.seq = 1
     dup.header.source = "alpha"
-    raw.put(dup.SerializeToString())  # same source+seq as the first good one
+    # a publisher that does not name itself is ordered by the header's source: its own stream,
+    # apart from the good publisher's (entity-named) one; its replay is a duplicate
+    raw.put(dup.SerializeToString())
+    raw.put(dup.SerializeToString())
     assert wait_for(lambda: b.counters.get(f"{key}:duplicate") == 1)
     c = b.counters
-    assert len(got) == 1
+    assert len(got) == 2
     assert c.get(f"{key}:non_finite") == 2
     assert c.get(f"{key}:wrong_schema") == 2
     assert c.get(f"{key}:decode_error") == 1
@@ -110,7 +110,7 @@ def test_rejecting_and_crashing_callbacks_are_counted_not_raised(pair):
 
     b.subscribe(topics.ROBOT_STATE, handler)
     pub = a.publisher(topics.ROBOT_STATE)
-    time.sleep(0.3)
+    wait_matched(pub)
     pub.publish(state_msg())
     pub.publish(state_msg())
     key = a.key(topics.ROBOT_STATE.key)
@@ -122,12 +122,12 @@ def test_namespaces_are_isolated(router_endpoint, namespace):
     a = Bus("a", namespace=namespace + "_one")
     b = Bus("b", namespace=namespace + "_two")
     try:
-        got = []
+        got, canary = [], []
         b.subscribe(topics.GOAL, got.append)
+        a.subscribe(topics.GOAL, canary.append)  # the publisher's own namespace does hear it
         pub = a.publisher(topics.GOAL)
-        time.sleep(0.3)
-        pub.publish(msgs.Goal(x_m=1.0))
-        time.sleep(0.3)
+        wait_matched(pub)
+        assert wait_for(lambda: (pub.publish(msgs.Goal(x_m=1.0)), canary)[1])
         assert got == []
     finally:
         a.close()
@@ -140,7 +140,8 @@ def test_liveliness_sees_a_killed_process(router_endpoint, namespace):
     b.watch_alive(lambda svc, alive: seen.append((svc, alive)))
     code = (
         "import time; from shared.transport import Bus; "
-        f"bus = Bus('victim', namespace={namespace!r}); bus.declare_alive(); print('up', flush=True); time.sleep(60)"
+        f"bus = Bus('victim', namespace={namespace!r}); bus.declare_alive(); print('up', flush=True); "
+        "time.sleep(60)"  # simulated hang: the child only has to stay alive until the test kills it
     )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     try:
@@ -177,20 +178,6 @@ def test_schema_of_parses_encodings():
     assert schema_of("application/protobuf") is None
 
 
-def _settled(read, quiet_s: float = 0.3, timeout_s: float = 5.0) -> int:
-    """``read()`` once it has not changed for ``quiet_s`` (or at ``timeout_s``)."""
-    last, since = read(), time.monotonic()
-    end = since + timeout_s
-    while time.monotonic() < end:
-        time.sleep(0.02)
-        now = read()
-        if now != last:
-            last, since = now, time.monotonic()
-        elif time.monotonic() - since >= quiet_s:
-            break
-    return last
-
-
 @pytest.mark.realtime
 def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint, namespace):
     """A BLOCK-class put waits while a subscriber's link is congested (Zenoh closes the link after
@@ -201,17 +188,23 @@ def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint,
 
     code = (
         "import sys; from shared import topics; from shared.transport import Bus; "
-        f"bus = Bus('slow', namespace={namespace!r}); n = [0]; "
-        "bus.subscribe(topics.CROWD, lambda m: n.__setitem__(0, n[0] + 1)); print('up', flush=True)\n"
-        "for line in sys.stdin: print(n[0], flush=True)"
+        f"bus = Bus('slow', namespace={namespace!r}); n = [0]; last = [0]; "
+        "bus.subscribe(topics.CROWD, lambda m: n.__setitem__(0, n[0] + 1) or last.__setitem__(0, m.header.seq)); "
+        "print('up', flush=True)\n"
+        "for line in sys.stdin: print(n[0], last[0], flush=True)"
     )
     proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     bus = Bus("rt", namespace=namespace)
 
-    def received() -> int:
+    def counts() -> tuple[int, int]:
+        """(messages received, seq of the last one) in the subscriber."""
         proc.stdin.write("?\n")
         proc.stdin.flush()
-        return int(proc.stdout.readline())
+        n, last = proc.stdout.readline().split()
+        return int(n), int(last)
+
+    def received() -> int:
+        return counts()[0]
 
     try:
         assert proc.stdout.readline().strip() == "up"
@@ -221,11 +214,13 @@ def test_deferred_publisher_never_waits_on_a_stopped_subscriber(router_endpoint,
         msg.radius_m.extend([0.3] * k)
         assert wait_for(lambda: (pub.publish(msg), received())[1] > 0, 5)  # matched
         # puts before the route existed went nowhere: count them out of the balance. The sender
-        # thread counts a put after it returns, so flush first; then wait until the subscriber's
-        # count stops moving (a loaded machine delivers the tail late)
+        # thread counts a put after it returns, so flush first; then wait until the last put so
+        # far has arrived: the route is FIFO, so every earlier one that was routed arrived too
         assert bus.sender.flush(5.0)
-        sent0 = pub.sent
-        got = _settled(received)
+        sent0, canary = pub.sent, msg.header.seq
+        assert sent0 == canary and pub.deferred_dropped == 0
+        assert wait_for(lambda: counts()[1] == canary, 5)
+        got = received()
         before_match = sent0 - got
         assert 0 <= before_match < sent0, (sent0, got)
         os.kill(proc.pid, signal.SIGSTOP)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import threading
-import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -15,6 +14,7 @@ from services.sim.service import SimService
 from shared import msgs, topics
 from shared.config import from_dict
 from shared.transport import Bus
+from tests.conftest import wait_for as _wait_for
 
 STAND_Q = np.asarray(rm.STAND_JOINT_Q)
 KP, KD = 1000.0, 20.0  # stiff joint PD: holds the stand without a balance controller
@@ -77,9 +77,5 @@ def running_service(bus: Bus, config: SimConfig) -> Iterator[SimService]:
 
 
 def wait_for(predicate, timeout_s: float, poll_s: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(poll_s)
-    return predicate()
+    """``tests.conftest.wait_for`` with the timeout required (the sim tests' signature)."""
+    return _wait_for(predicate, timeout_s, poll_s)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -11,6 +10,7 @@ import pytest
 import robot_model as rm
 from shared import msgs, topics
 from shared.transport import Bus
+from tests.conftest import wait_matched
 from tests.sim.helpers import PdResponder, running_service, sim_config, wait_for
 
 LOCKSTEP_TICKS = 300
@@ -28,7 +28,9 @@ def lockstep_run(namespace: str, scenario: str = "dense_group") -> tuple[dict[in
             assert wait_for(lambda: svc.stopping, 30.0), f"lockstep stalled at tick {svc.core.tick}"
             assert wait_for(lambda: LOCKSTEP_TICKS in responder.contents, 2.0)
             counters = svc.extra_counters()
-        time.sleep(0.1)  # let the telemetry (batched) arrive
+        # the service is stopped: every decimated message it put has to arrive, no more
+        sent = {"pose": svc._pose_pub.sent, "crowd": svc._crowd_pub.sent, "scene": svc._scene_pub.sent}
+        assert wait_for(lambda: counts == sent, 5.0), (counts, sent)
     counters.update(counts)
     return responder.contents, counters
 
@@ -53,15 +55,16 @@ def test_bad_commands_are_rejected_counted_and_never_applied(router_endpoint: st
         pub = ctrl_bus.publisher(topics.JOINT_COMMAND)
         with running_service(sim_bus, cfg) as svc:
             assert wait_for(lambda: states, 5.0), "no initial state"
-            time.sleep(0.3)  # peers linked
+            wait_matched(pub)  # the sim hears commands
             key = sim_bus.key(topics.JOINT_COMMAND.key)
             pub.publish(msgs.JointCommand(torque_nm=[1.0] * (rm.NUM_JOINTS - 1), for_tick=0))
             pub.publish(msgs.JointCommand(torque_nm=[1.0] * (rm.NUM_JOINTS + 1), for_tick=0))
             pub.publish(msgs.JointCommand(torque_nm=[math.nan] + [1.0] * (rm.NUM_JOINTS - 1), for_tick=0))
             pub.publish(msgs.JointCommand(torque_nm=[1.0] * (rm.NUM_JOINTS - 1) + [math.inf], for_tick=0))
             assert wait_for(lambda: sim_bus.counters.get(f"{key}:non_finite") == 2, 3.0), sim_bus.counters.as_dict()
-            assert wait_for(lambda: sim_bus.counters.get(f"{key}:rejected") == 2, 3.0), sim_bus.counters.as_dict()
-            assert svc.extra_counters()["commands_rejected_length"] == 2
+            # wrong lengths never reach the sim: the transport refuses them (shared/msgs/bounds.py)
+            c = sim_bus.counters
+            assert wait_for(lambda: c.get(f"{key}:bad_shape") == 1 and c.get(f"{key}:oversize") == 1, 3.0), c.as_dict()
             assert svc.core.tick == 0 and svc.core.commands_applied == 0  # nothing was applied
             assert not svc.core.tau_applied.any()
             good = [3.0] * rm.NUM_JOINTS
@@ -79,6 +82,7 @@ def test_bad_commands_are_rejected_counted_and_never_applied(router_endpoint: st
 @pytest.mark.realtime
 def test_realtime_timeout_switches_to_damping(router_endpoint: str, namespace: str) -> None:
     cfg = sim_config(mode="realtime", crowd={"scenario": ""})
+    timeout_ticks = round(cfg.command.timeout_s * cfg.physics.control_rate_hz)
     with Bus("sim", namespace=namespace) as sim_bus, Bus("wbc", namespace=namespace) as ctrl_bus:
         responder = PdResponder(ctrl_bus, keep_content=False)
         responder.enabled = False
@@ -93,10 +97,10 @@ def test_realtime_timeout_switches_to_damping(router_endpoint: str, namespace: s
             stop_tick = svc.core.tick
             assert wait_for(lambda: svc.core.damping_active, 2.0)
             assert wait_for(lambda: responder.states[-1].damping_active, 1.0)
-            time.sleep(0.05)
+            # damped steadily (no command still in flight ends it) for a timeout's worth of ticks
+            assert wait_for(lambda: all(s.damping_active for s in responder.states[-timeout_ticks:]), 2.0)
             counters = svc.extra_counters()
             diag = svc.diagnostics()
-        timeout_ticks = round(cfg.command.timeout_s * cfg.physics.control_rate_hz)
         first_damped = next(s for s in responder.states if s.tick > stop_tick and s.damping_active)
         # Damping starts 20 ticks (20 ms) after the last command; allow for commands in flight.
         assert first_damped.tick - stop_tick <= timeout_ticks + 5
@@ -128,8 +132,18 @@ def test_lockstep_free_runs_into_damping_when_the_controller_stops(router_endpoi
             responder.enabled = True
             assert wait_for(lambda: not svc.core.damping_active, 3.0)
             assert wait_for(lambda: svc.stats.cycles > 0 and not svc._free_run, 3.0)
-            time.sleep(0.2)
-        kinds = [(msgs.EventType.Name(e.type), e.text) for e in events]
-        assert any(k == "EVENT_FAULT" and "free-running" in t for k, t in kinds), kinds
-        assert any(k == "EVENT_INFO" and "resumed" in t for k, t in kinds), kinds
-        assert any(k == "EVENT_MODE_CHANGE" and "damping on" in t for k, t in kinds), kinds
+
+            def kinds() -> list[tuple[str, str]]:
+                return [(msgs.EventType.Name(e.type), e.text) for e in events]
+
+            expected = (("EVENT_FAULT", "free-running"), ("EVENT_INFO", "resumed"), ("EVENT_MODE_CHANGE", "damping on"))
+
+            def reported() -> bool:
+                seen = kinds()
+                return all(any(k == kind and text in t for k, t in seen) for kind, text in expected)
+
+            assert wait_for(reported, 3.0), kinds()
+        kinds_ = kinds()
+        assert any(k == "EVENT_FAULT" and "free-running" in t for k, t in kinds_), kinds_
+        assert any(k == "EVENT_INFO" and "resumed" in t for k, t in kinds_), kinds_
+        assert any(k == "EVENT_MODE_CHANGE" and "damping on" in t for k, t in kinds_), kinds_
