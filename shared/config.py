@@ -6,7 +6,13 @@ key and the expected type, e.g.::
 
     ConfigError: services/sim/config.toml: key 'loop.rate_hz': expected float, got str ('fast')
 
-Defaults declared on the dataclass make a key optional.
+Defaults declared on the dataclass make a key optional. Numbers are range-checked too: each
+config dataclass declares ``RANGES = {field: Range(...)}`` for its numeric fields (a test keeps
+that complete), and a value out of range is one line as well::
+
+    ConfigError: --set service.gait_status_rate_hz: expected > 0, got 0
+
+A key given with ``--set`` is named as ``--set <key>``, not as the file it overrides.
 """
 
 from __future__ import annotations
@@ -26,6 +32,41 @@ class ConfigError(ValueError):
     """A configuration file is unreadable or does not match its schema."""
 
 
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The values a numeric setting may take (inclusive ``ge``/``le``, exclusive ``gt``/``lt``)."""
+
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+
+    def contains(self, v: float) -> bool:
+        return (
+            (self.gt is None or v > self.gt)
+            and (self.ge is None or v >= self.ge)
+            and (self.lt is None or v < self.lt)
+            and (self.le is None or v <= self.le)
+        )
+
+    def describe(self) -> str:
+        bounds = ((">", self.gt), (">=", self.ge), ("<", self.lt), ("<=", self.le))
+        parts = [f"{op} {b:g}" for op, b in bounds if b is not None]
+        return " and ".join(parts) or "any finite number"
+
+
+POSITIVE = Range(gt=0)
+NON_NEGATIVE = Range(ge=0)
+FRACTION = Range(ge=0, le=1)
+ANY = Range()  # any finite number (finiteness is checked for every float)
+
+
+class _Source(str):
+    """Where values come from: the file's name, plus the keys ``--set`` overrode."""
+
+    overridden: frozenset[str] = frozenset()
+
+
 def _type_name(tp: Any) -> str:
     if isinstance(tp, type):
         return tp.__name__
@@ -33,7 +74,35 @@ def _type_name(tp: Any) -> str:
 
 
 def _loc(file: str, key: str) -> str:
+    if key.split("[", 1)[0] in getattr(file, "overridden", ()):
+        return f"--set {key}"
     return f"{file}: key '{key}'"
+
+
+def _check_range(value: Any, rng: Range, file: str, key: str) -> None:
+    values = value if isinstance(value, (list, tuple)) else (value,)
+    for i, v in enumerate(values):
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not rng.contains(v):
+            k = f"{key}[{i}]" if values is value else key
+            raise ConfigError(f"{_loc(file, k)}: expected {rng.describe()}, got {v!r}")
+
+
+def ranges_missing(cls: type) -> list[str]:
+    """Numeric fields (int, float, or tuples of them) of ``cls`` and its nested config
+    dataclasses without a declared Range (tests keep this list empty)."""
+    out: list[str] = []
+    hints = typing.get_type_hints(cls)
+    ranges = getattr(cls, "RANGES", {})
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        inner = [a for a in typing.get_args(tp) if a is not type(None) and a is not Ellipsis] or [tp]
+        if any(dataclasses.is_dataclass(a) for a in inner):
+            for a in inner:
+                if dataclasses.is_dataclass(a):
+                    out.extend(f"{cls.__name__}.{f.name}.{m}" for m in ranges_missing(a))
+        elif any(a in (int, float) for a in inner) and f.name not in ranges:
+            out.append(f"{cls.__name__}.{f.name}")
+    return out
 
 
 def _convert(value: Any, tp: Any, file: str, key: str) -> Any:
@@ -110,6 +179,7 @@ def _build(table: dict[str, Any], cls: type[T], file: str, key_prefix: str = "")
     def where(name: str) -> str:
         return _loc(file, dotted(name))
 
+    ranges: dict[str, Range] = getattr(cls, "RANGES", {})
     unknown = sorted(set(table) - set(fields))
     if unknown:
         raise ConfigError(f"{where(unknown[0])}: unknown key (allowed: {', '.join(sorted(fields))})")
@@ -121,13 +191,19 @@ def _build(table: dict[str, Any], cls: type[T], file: str, key_prefix: str = "")
                 continue
             raise ConfigError(f"{where(name)}: missing, expected {_type_name(hints[name])}")
         kwargs[name] = _convert(table[name], hints[name], file, dotted(name))
+        rng = ranges.get(name)
+        if rng is not None:
+            _check_range(kwargs[name], rng, file, dotted(name))
     obj = cls(**kwargs)
     validate = getattr(obj, "validate", None)
     if callable(validate):
         try:
             validate()
         except ValueError as exc:
-            raise ConfigError(f"{file}: {exc}") from None
+            key = str(exc).split(":", 1)[0].strip()  # validate() messages start with the dotted key
+            full = f"{key_prefix}.{key}" if key_prefix and not key.startswith(key_prefix) else key
+            origin = "--set" if full in getattr(file, "overridden", ()) else file
+            raise ConfigError(f"{origin}: {exc}") from None
     return obj
 
 
@@ -150,11 +226,10 @@ def load_dataclass(path: str | Path, cls: type[T], overrides: dict[str, Any] | N
         raise ConfigError(f"{path}: invalid TOML: not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise ConfigError(f"{path}: unreadable: {exc.strerror}") from None
-    source = str(path)
+    source = _Source(str(path))
     if overrides:
         table = _merge(table, overrides)
-        # an error may come from the command line, not the file: say which keys were overridden
-        source = f"{path} with --set {', '.join(_flat_keys(overrides))}"
+        source.overridden = frozenset(_flat_keys(overrides))  # their errors name --set, not the file
     return _build(table, cls, source)
 
 

@@ -39,6 +39,7 @@ from typing import Any
 from google.protobuf.message import Message
 
 from shared import msgs, topics
+from shared.config import Range
 from shared.counters import Counters
 from shared.topics import Topic
 from shared.transport import Bus, Intake, stamp_header
@@ -58,6 +59,11 @@ def schema_tag(topic: Topic) -> bytes:
 
 @dataclasses.dataclass(frozen=True)
 class LinkConfig:
+    RANGES = {
+        "batch_size": Range(ge=1, le=1000),
+        "offer_period_s": Range(ge=0.01, le=10.0),
+        "rcvbuf_bytes": Range(ge=4096, le=64 * 2**20),
+    }
     #: carry the 1 kHz pair over the link; false = over Zenoh like every other topic
     enabled: bool = False
     #: where this end receives: "127.0.0.1:0" = an ephemeral port on loopback
@@ -72,12 +78,11 @@ class LinkConfig:
         host, port = parse_address(self.bind, "link.bind")
         if not ipaddress.ip_address(host).is_loopback:
             raise ValueError(f"link.bind: {self.bind!r} is not a loopback address (the link is host-local)")
-        if not (isinstance(self.batch_size, int) and 1 <= self.batch_size <= 1000):
-            raise ValueError(f"link.batch_size: expected an integer in 1..1000, got {self.batch_size!r}")
-        if not (math.isfinite(self.offer_period_s) and 0.01 <= self.offer_period_s <= 10.0):
-            raise ValueError(f"link.offer_period_s: expected 0.01..10 s, got {self.offer_period_s}")
-        if not (isinstance(self.rcvbuf_bytes, int) and 4096 <= self.rcvbuf_bytes <= 64 * 2**20):
-            raise ValueError(f"link.rcvbuf_bytes: expected 4096..67108864, got {self.rcvbuf_bytes!r}")
+        # the loader checks RANGES; LowLevelLink calls validate() on configs built in code too
+        for name, rng in self.RANGES.items():
+            v = getattr(self, name)
+            if not (math.isfinite(v) and rng.contains(v)):
+                raise ValueError(f"link.{name}: expected {rng.describe()}, got {v!r}")
 
 
 def parse_address(text: str, what: str = "address") -> tuple[str, int]:

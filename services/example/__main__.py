@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from shared import msgs, topics
+from shared.config import POSITIVE
 from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service, run_service
 from shared.topics import Topic
 from shared.transport import Bus
@@ -25,11 +26,8 @@ from shared.transport_qos import QoS
 
 @dataclasses.dataclass(frozen=True)
 class ExampleConfig:
+    RANGES = {"every_m": POSITIVE}  # checked by the loader (shared/config.py), like every numeric setting
     every_m: float = 1.0  # report each time the distance to the goal shrank by this much
-
-    def validate(self) -> None:
-        if not (math.isfinite(self.every_m) and self.every_m > 0.0):
-            raise ValueError(f"every_m: expected a finite number > 0, got {self.every_m}")
 
 
 #: this service's own output (a service may define topics nobody else uses next to itself)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from shared.config import load_dataclass
+from shared.config import ANY, NON_NEGATIVE, POSITIVE, Range, load_dataclass
 
 CONFIG_PATH = Path(__file__).with_name("config.toml")
 
@@ -20,6 +20,16 @@ CONFIG_PATH = Path(__file__).with_name("config.toml")
 @dataclasses.dataclass(frozen=True)
 class CostWeights:
     """Weights of paper eqs. (6)-(7)."""
+
+    RANGES = {
+        "track_waypoint": NON_NEGATIVE,
+        "sagittal_velocity": NON_NEGATIVE,
+        "heading_change": NON_NEGATIVE,
+        "foot_rate": NON_NEGATIVE,
+        "velocity_rate": NON_NEGATIVE,
+        "terminal_goal": NON_NEGATIVE,
+        "stop_velocity": NON_NEGATIVE,
+    }
 
     track_waypoint: float = 10.0  # per waypoint, on |p_k - w_k|^2 (1/m^2)
     sagittal_velocity: float = 1.0  # on (v_k - v_ref_k)^2, v_ref from the path spacing
@@ -29,11 +39,6 @@ class CostWeights:
     terminal_goal: float = 5.0  # on |p_N - g|^2, paper eq. (7)
     stop_velocity: float = 20.0  # replaces sagittal_velocity in stop mode (v_ref = 0)
 
-    def validate(self) -> None:
-        for f in dataclasses.fields(self):
-            if getattr(self, f.name) < 0.0:
-                raise ValueError(f"weights.{f.name} must be >= 0")
-
 
 @dataclasses.dataclass(frozen=True)
 class BarrierConfig:
@@ -42,6 +47,19 @@ class BarrierConfig:
     h = |p_robot - p_ped| - (robot_radius + pedestrian_radius + margin_m): the
     clearance (centre distance minus both radii) in excess of ``margin_m``.
     """
+
+    RANGES = {
+        "gamma": Range(gt=0, le=1),
+        "margin_m": NON_NEGATIVE,
+        "range_m": POSITIVE,
+        "max_pedestrians": Range(ge=0),  # 0 = no barrier rows
+        "slack_linear_penalty": NON_NEGATIVE,
+        "slack_quadratic_penalty": NON_NEGATIVE,
+        "slack_tolerance_m": NON_NEGATIVE,
+        "prediction_error_mps": NON_NEGATIVE,
+        "prediction_error_cap_m": NON_NEGATIVE,
+        "row_activation_m": NON_NEGATIVE,
+    }
 
     gamma: float = 0.5
     margin_m: float = 0.2
@@ -54,19 +72,18 @@ class BarrierConfig:
     prediction_error_cap_m: float = 0.15  # ... up to this (constant-velocity prediction error)
     row_activation_m: float = 1.0  # QP keeps barrier rows with residual below this (others checked only)
 
-    def validate(self) -> None:
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError("barrier.gamma must be in (0, 1]")
-        if self.max_pedestrians < 0:
-            raise ValueError(f"barrier.max_pedestrians: expected >= 0, got {self.max_pedestrians}")
-        if not self.range_m > 0.0:
-            raise ValueError(f"barrier.range_m: expected > 0, got {self.range_m}")
-        if not self.margin_m >= 0.0:
-            raise ValueError(f"barrier.margin_m: expected >= 0, got {self.margin_m}")
-
 
 @dataclasses.dataclass(frozen=True)
 class SqpConfig:
+    RANGES = {
+        "max_iterations": Range(ge=1),
+        "trust_region_dtheta_rad": POSITIVE,
+        "step_tolerance": NON_NEGATIVE,
+        "merit_tolerance": NON_NEGATIVE,
+        "qp_max_iter": Range(ge=1),
+        "qp_eps_abs": POSITIVE,
+        "qp_eps_rel": NON_NEGATIVE,
+    }
     max_iterations: int = 4  # QP solves per MPC call, hard cap (real time)
     trust_region_dtheta_rad: float = 0.25  # |dtheta - dtheta_lin| per iteration
     step_tolerance: float = 1.0e-2  # stop when max |du| (m, rad) is below this
@@ -75,13 +92,24 @@ class SqpConfig:
     qp_eps_abs: float = 1.0e-6
     qp_eps_rel: float = 1.0e-7
 
-    def validate(self) -> None:
-        if self.max_iterations < 1 or self.qp_max_iter < 1:
-            raise ValueError("sqp.max_iterations and sqp.qp_max_iter must be >= 1")
-
 
 @dataclasses.dataclass(frozen=True)
 class ServiceConfig:
+    RANGES = {
+        "replan_rate_hz": POSITIVE,
+        "goal_tolerance_m": POSITIVE,
+        "path_timeout_s": POSITIVE,
+        "fallback_speed_mps": POSITIVE,
+        "touchdown_guard_s": NON_NEGATIVE,
+        "min_reference_speed_mps": NON_NEGATIVE,
+        "max_reference_speed_mps": POSITIVE,
+        "max_touchdown_speed_mps": POSITIVE,
+        # signed (a negative floor allows backing away); MpcCore raises it to shared v_sag_min_mps,
+        # so any finite value is safe
+        "min_touchdown_speed_mps": ANY,
+        "yield_range_m": NON_NEGATIVE,
+        "yield_approach_speed_mps": NON_NEGATIVE,
+    }
     replan_rate_hz: float = 10.0  # re-solve rate between steps
     goal_tolerance_m: float = 0.3  # stop in place within this distance of the goal
     path_timeout_s: float = 1.0  # older paths are stale -> goal_fallback
@@ -109,15 +137,16 @@ class ServiceConfig:
     yield_approach_speed_mps: float = 0.3  # ... walks towards it faster than this
 
     def validate(self) -> None:
-        for key in ("replan_rate_hz", "goal_tolerance_m", "path_timeout_s"):
-            if not getattr(self, key) > 0.0:
-                raise ValueError(f"service.{key}: expected > 0, got {getattr(self, key)}")
-        if not 0.0 <= self.min_reference_speed_mps <= self.max_reference_speed_mps:
-            raise ValueError("service: need 0 <= min_reference_speed_mps <= max_reference_speed_mps")
+        if not self.min_reference_speed_mps <= self.max_reference_speed_mps:
+            raise ValueError(
+                f"service.min_reference_speed_mps: must be <= service.max_reference_speed_mps "
+                f"({self.max_reference_speed_mps}), got {self.min_reference_speed_mps}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
 class MpcConfig:
+    RANGES = {"gravity_mps2": POSITIVE}
     # The LIP height H is not here: shared/limits.toml lip_com_height_m, the height the walking
     # controller's ALIP holds, so the MPC predicts the dynamics the WBC produces.
     gravity_mps2: float = 9.81
@@ -125,10 +154,6 @@ class MpcConfig:
     barrier: BarrierConfig = dataclasses.field(default_factory=BarrierConfig)
     sqp: SqpConfig = dataclasses.field(default_factory=SqpConfig)
     service: ServiceConfig = dataclasses.field(default_factory=ServiceConfig)
-
-    def validate(self) -> None:
-        if not self.gravity_mps2 > 0.0:
-            raise ValueError("gravity_mps2 must be > 0")
 
 
 def load_mpc_config(path: str | Path = CONFIG_PATH, overrides: dict | None = None) -> MpcConfig:

@@ -5,12 +5,22 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from shared.config import POSITIVE, Range
+
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = Path(__file__).with_name("config.toml")
 
 
 @dataclasses.dataclass(frozen=True)
 class PlannerServiceConfig:
+    RANGES = {
+        "num_samples": Range(ge=1),
+        "seed": Range(ge=0),  # numpy's default_rng needs >= 0
+        "max_neighbours": Range(ge=0),  # 0 = plan as if alone
+        "pose_timeout_s": POSITIVE,
+        "crowd_timeout_s": POSITIVE,
+        "forget_person_after_s": POSITIVE,
+    }
     model_path: str = "services/planner/models/zara1_stl.pt"
     num_samples: int = 20
     seed: int = 0

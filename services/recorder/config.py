@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
+
+from shared.config import NON_NEGATIVE, Range
 
 CONFIG_PATH = Path(__file__).with_name("config.toml")
 COMPRESSIONS = ("zstd", "lz4", "none")
@@ -12,6 +13,13 @@ COMPRESSIONS = ("zstd", "lz4", "none")
 
 @dataclasses.dataclass(frozen=True)
 class RecorderConfig:
+    RANGES = {
+        "chunk_size_bytes": Range(ge=1024),
+        "flush_period_s": Range(ge=0.001, le=10.0),
+        "max_file_mb": NON_NEGATIVE,  # 0 = never rotate by size
+        "max_file_duration_s": NON_NEGATIVE,  # 0 = never rotate by duration
+        "max_backlog": Range(ge=1),
+    }
     output_dir: Path = Path("logs")
     file_prefix: str = ""  # "" -> the namespace
     key_expr: str = "**"  # below the namespace; "**" = everything
@@ -28,19 +36,9 @@ class RecorderConfig:
 
     def validate(self) -> None:
         if self.compression not in COMPRESSIONS:
-            raise ValueError(f"compression must be one of {', '.join(COMPRESSIONS)}, got {self.compression!r}")
-        if not (0.001 <= self.flush_period_s <= 10.0):
-            raise ValueError(f"flush_period_s must be in [0.001, 10], got {self.flush_period_s}")
-        if self.chunk_size_bytes < 1024:
-            raise ValueError(f"chunk_size_bytes must be >= 1024, got {self.chunk_size_bytes}")
-        for name in ("max_file_mb", "max_file_duration_s"):
-            v = getattr(self, name)
-            if v < 0 or not math.isfinite(v):
-                raise ValueError(f"{name} must be >= 0 (0 disables), got {v}")
-        if self.max_backlog < 1:
-            raise ValueError(f"max_backlog must be >= 1, got {self.max_backlog}")
+            raise ValueError(f"compression: must be one of {', '.join(COMPRESSIONS)}, got {self.compression!r}")
         for prefix in self.exclude:
             if not prefix or prefix.startswith("/"):
-                raise ValueError(f"exclude entries must be relative key prefixes, got {prefix!r}")
+                raise ValueError(f"exclude: entries must be relative key prefixes, got {prefix!r}")
         if not self.key_expr or self.key_expr.startswith("/"):
-            raise ValueError(f"key_expr must be a relative key expression, got {self.key_expr!r}")
+            raise ValueError(f"key_expr: must be a relative key expression, got {self.key_expr!r}")

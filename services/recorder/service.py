@@ -30,6 +30,7 @@ import zenoh
 
 from services.recorder.config import RecorderConfig
 from services.recorder.writer import LogWriter
+from shared import msgs
 from shared.service import Service
 from shared.transport import Bus
 
@@ -41,6 +42,9 @@ DRAIN_PERIOD_S = 0.005  # the writer wakes this often to drain the queue (bounde
 # that throttled reception during every batch, the sockets backed up and the sim's 1 kHz state link
 # dropped (20 % of states lost from the log under a CPU hog). 0.2 ms keeps the receive side ahead.
 RX_SWITCH_INTERVAL_S = 0.0002
+#: the writer more than this far behind the receive side (the oldest queued message's age) is
+#: "behind": an event says so and the diagnostics state turns degraded, until it is back under half
+BEHIND_S = 0.25
 
 
 class RecorderService(Service):
@@ -59,6 +63,12 @@ class RecorderService(Service):
         self.excluded = 0  # samples under cfg.exclude, not recorded by configuration
         self.dropped = 0
         self.queue_peak = 0
+        # Writer-thread state (only that thread writes them): samples taken off the queue, and how
+        # far behind the receive side the writer is (receive time of what it writes vs now)
+        self.consumed = 0
+        self.lag_ns = 0
+        self.lag_peak_ns = 0
+        self.behind = False
         self.writer: LogWriter | None = None
         self._writer_thread: threading.Thread | None = None
         self._sub: zenoh.Subscriber | None = None
@@ -93,8 +103,7 @@ class RecorderService(Service):
                 return
             n = svc.received + 1
             svc.received = n
-            w = svc.writer
-            backlog = n - (w.counters.get("written") if w is not None else 0) - svc.dropped
+            backlog = n - svc.consumed - svc.dropped
             if backlog > max_backlog:
                 svc.dropped += 1
                 return
@@ -124,10 +133,13 @@ class RecorderService(Service):
                 except Empty:
                     item = False
                 n = 0
+                oldest_ns = 0
                 while item is not False:
                     if item is _STOP:
                         stopping = True
                         break
+                    if not n:
+                        oldest_ns = item[3]  # the batch's first sample: the longest waiting
                     try:
                         write(*item)
                     except OSError as exc:
@@ -140,6 +152,9 @@ class RecorderService(Service):
                     except Empty:
                         break
                 now = time.monotonic_ns()
+                if n:
+                    self.consumed += n
+                    self._track_lag(now - oldest_ns, now)
                 if now >= next_flush:
                     self._flush(now)
                     next_flush = max(next_flush + period_ns, time.monotonic_ns() + period_ns // 10)
@@ -158,11 +173,30 @@ class RecorderService(Service):
                         write(*item)
                     except OSError as exc:
                         self._write_failed(exc)
+                    self.consumed += 1
             w.close(self.extra_counters())
         except Exception as exc:  # noqa: BLE001 - report, never die silently
             self._write_failed(exc)
         finally:
             self._writer_done.set()
+
+    def _track_lag(self, lag_ns: int, now_ns: int) -> None:
+        """Never silently behind: the lag is in diagnostics (``lag_ms``, ``lag_peak_ms``), and
+        crossing ``BEHIND_S`` (and coming back under half of it) is an event and a state change."""
+        self.lag_ns = lag_ns
+        if lag_ns > self.lag_peak_ns:
+            self.lag_peak_ns = lag_ns
+        if not self.behind and lag_ns > BEHIND_S * 1e9:
+            self.behind = True
+            self.counters.inc("behind")
+            self.state = "degraded"
+            text = f"recorder {lag_ns / 1e6:.0f} ms behind its input"
+            self.emit_event(msgs.EventType.EVENT_FAULT, text, lag_ns / 1e9)
+        elif self.behind and lag_ns < BEHIND_S * 0.5e9:
+            self.behind = False
+            if not self.error:
+                self.state = "active"
+            self.emit_event(msgs.EventType.EVENT_INFO, "recorder caught up", lag_ns / 1e9)
 
     def _flush(self, now_ns: int) -> None:
         assert self.writer is not None
@@ -185,17 +219,19 @@ class RecorderService(Service):
     def extra_counters(self) -> dict[str, int]:
         w = self.writer
         wc = w.counters.as_dict() if w is not None else {}
-        written = wc.get("written", 0)
-        backlog = max(0, self.received - written - self.dropped)
+        backlog = max(0, self.received - self.consumed - self.dropped)
         self.queue_peak = max(self.queue_peak, backlog)
+        peak, self.lag_peak_ns = self.lag_peak_ns, self.lag_ns  # the peak of this diagnostics period
         return {
             "received": self.received,
-            "written": written,
+            "consumed": self.consumed,  # samples taken off the queue (a batch is one sample, many written)
             "dropped": self.dropped,
             "excluded": self.excluded,
             "backlog": backlog,
             "backlog_peak": self.queue_peak,
-            **{k: v for k, v in wc.items() if k != "written"},
+            "lag_ms": self.lag_ns // 1_000_000,
+            "lag_peak_ms": peak // 1_000_000,
+            **wc,
         }
 
     def on_shutdown(self) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from shared.config import load_dataclass
+from shared.config import ANY, NON_NEGATIVE, POSITIVE, Range, load_dataclass
 from shared.lowlevel import LinkConfig
 
 CONFIG_PATH = Path(__file__).with_name("config.toml")
@@ -18,16 +18,14 @@ MODES = ("realtime", "lockstep")
 
 @dataclasses.dataclass(frozen=True)
 class PhysicsConfig:
+    RANGES = {"control_rate_hz": POSITIVE, "substeps": Range(ge=1)}
     control_rate_hz: float = 1000.0  # state out / command in (one "tick")
     substeps: int = 1  # mj_step calls per tick: 1 kHz physics with digit.xml's 1 ms timestep
-
-    def validate(self) -> None:
-        if self.control_rate_hz <= 0.0 or self.substeps < 1:
-            raise ValueError("physics.control_rate_hz must be > 0 and physics.substeps >= 1")
 
 
 @dataclasses.dataclass(frozen=True)
 class CommandConfig:
+    RANGES = {"timeout_s": POSITIVE, "damping_nms_per_rad": NON_NEGATIVE}
     # No fresh command for this long (counted in sim ticks, so it means the same in both modes)
     # -> joint damping, like a real robot's fallback mode.
     timeout_s: float = 0.02
@@ -36,13 +34,10 @@ class CommandConfig:
     # command, so the stack may start in any order. False: damping from tick 0.
     hold_until_first_command: bool = True
 
-    def validate(self) -> None:
-        if self.timeout_s <= 0.0 or self.damping_nms_per_rad < 0.0:
-            raise ValueError("command.timeout_s must be > 0 and command.damping_nms_per_rad >= 0")
-
 
 @dataclasses.dataclass(frozen=True)
 class LockstepConfig:
+    RANGES = {"resend_s": POSITIVE, "max_wait_s": NON_NEGATIVE}  # max_wait_s 0 = wait forever
     # Before the first command: republish the current state this often (wall clock), so a
     # controller started after the sim still gets its first state.
     resend_s: float = 0.1
@@ -51,13 +46,17 @@ class LockstepConfig:
     # and drops back to lockstep on the next answer. 0 = wait forever (strict determinism).
     max_wait_s: float = 0.5
 
-    def validate(self) -> None:
-        if self.resend_s <= 0.0 or self.max_wait_s < 0.0:
-            raise ValueError("lockstep.resend_s must be > 0 and lockstep.max_wait_s >= 0")
-
 
 @dataclasses.dataclass(frozen=True)
 class CrowdConfig:
+    RANGES = {
+        "dataset_start_s": NON_NEGATIVE,
+        "dataset_offset_m": ANY,  # a world-frame shift: any sign
+        "dataset_exclude_ids": ANY,  # the dataset's own ids: checked against the file (ReplayCrowd)
+        "update_rate_hz": POSITIVE,
+        "publish_rate_hz": POSITIVE,
+        "seed_offset": Range(ge=0),  # added to the scenario's seed: numpy's default_rng needs >= 0
+    }
     # Scenario name in services/sim/scenarios/ or a path to a scenario TOML ("" = empty world,
     # robot at the origin). It gives the robot start/goal and, without a dataset, the pedestrians.
     scenario: str = "head_on"
@@ -79,12 +78,8 @@ class CrowdConfig:
     seed_offset: int = 0
 
     def validate(self) -> None:
-        if self.update_rate_hz <= 0.0 or self.publish_rate_hz <= 0.0:
-            raise ValueError("crowd.update_rate_hz and crowd.publish_rate_hz must be > 0")
         if self.dataset_exclude_ids and not self.dataset:
             raise ValueError("crowd.dataset_exclude_ids needs crowd.dataset (there is no replay to exclude from)")
-        if self.dataset_start_s < 0.0:
-            raise ValueError(f"crowd.dataset_start_s must be >= 0, got {self.dataset_start_s}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,31 +90,33 @@ class RobotConfig:
     --set robot.start_yaw_rad=a --set robot.goal_m=[x,y]``.
     """
 
+    RANGES = {
+        "start_m": ANY,  # world-frame positions: any sign
+        "start_yaw_rad": ANY,  # a heading: any angle (it wraps)
+        "goal_m": ANY,
+        "goal_tolerance_m": POSITIVE,
+    }
+
     start_m: tuple[float, float] | None = None
     start_yaw_rad: float | None = None
     goal_m: tuple[float, float] | None = None
     goal_tolerance_m: float | None = None
-
-    def validate(self) -> None:
-        if self.goal_tolerance_m is not None and self.goal_tolerance_m <= 0.0:
-            raise ValueError(f"robot.goal_tolerance_m must be > 0, got {self.goal_tolerance_m}")
 
 
 @dataclasses.dataclass(frozen=True)
 class PushConfig:
     """A disturbance: constant world-frame force on the pelvis over [start_s, start_s + duration_s)."""
 
+    RANGES = {"start_s": NON_NEGATIVE, "duration_s": POSITIVE, "force_n": ANY}  # a force: any direction
+
     start_s: float
     duration_s: float
     force_n: tuple[float, float, float]
 
-    def validate(self) -> None:
-        if self.start_s < 0.0 or self.duration_s <= 0.0:
-            raise ValueError("push.start_s must be >= 0 and push.duration_s > 0")
-
 
 @dataclasses.dataclass(frozen=True)
 class RenderConfig:
+    RANGES = {"fps": POSITIVE, "max_seconds": POSITIVE}
     # Capture joint/crowd poses at this rate (cheap copies in the loop) and, on shutdown, write
     # them to frames_path (.npz); video_path: also render them (headless, subprocess) to MP4/GIF.
     frames_path: str = ""
@@ -127,13 +124,10 @@ class RenderConfig:
     fps: float = 30.0
     max_seconds: float = 120.0
 
-    def validate(self) -> None:
-        if self.fps <= 0.0 or self.max_seconds <= 0.0:
-            raise ValueError("render.fps and render.max_seconds must be > 0")
-
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
+    RANGES = {"pose_rate_hz": POSITIVE, "fall_check_rate_hz": POSITIVE, "max_sim_time_s": NON_NEGATIVE}  # 0: no limit
     mode: str = "realtime"  # "realtime" (wall-clock paced) or "lockstep" (advance on each command)
     pose_rate_hz: float = 25.0  # BasePose (planner at 2.5 Hz, goal checks, viz; each message costs its subscribers CPU)
     fall_check_rate_hz: float = 100.0
@@ -150,11 +144,7 @@ class SimConfig:
 
     def validate(self) -> None:
         if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        if self.pose_rate_hz <= 0.0 or self.fall_check_rate_hz <= 0.0 or self.max_sim_time_s < 0.0:
-            raise ValueError("pose_rate_hz/fall_check_rate_hz must be > 0 and max_sim_time_s >= 0")
-        for p in self.pushes:
-            p.validate()
+            raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
 
 
 def load_sim_config(path: str | Path = CONFIG_PATH, overrides: dict | None = None) -> SimConfig:

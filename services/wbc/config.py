@@ -9,11 +9,11 @@ pendulum height default to shared/limits.toml, which the MPC and the planner rea
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from services.wbc.rt_guard import RtGuardConfig
+from shared.config import ANY, FRACTION, NON_NEGATIVE, POSITIVE, Range
 from shared.limits import LocomotionLimits, load_limits
 from shared.lowlevel import LinkConfig
 
@@ -25,8 +25,31 @@ def _limits() -> LocomotionLimits:
     return load_limits()
 
 
+#: a height relative to the ground the swing foot aims at (negative: below it); +/- 5 cm brackets
+#: every sensible aim (the QP lags ~5 mm, the passivity law ~1 mm)
+_END_HEIGHT = Range(ge=-0.05, le=0.05)
+
+
 @dataclass(frozen=True)
 class GaitConfig:
+    RANGES = {
+        "step_time_s": POSITIVE,
+        "step_width_m": POSITIVE,
+        "min_switch_phase": FRACTION,
+        "touchdown_force_n": NON_NEGATIVE,
+        "torque_blend_s": NON_NEGATIVE,  # 0 = instant
+        "stand_timeout_s": POSITIVE,
+        # signed changes of the remaining step time; a candidate that leaves [min_step_time_s,
+        # max_step_time_s] or the swing foot too little time is skipped, so any value is safe
+        "step_time_offsets_s": ANY,
+        "min_step_time_s": POSITIVE,
+        "max_step_time_s": POSITIVE,
+        "step_time_change_weight": NON_NEGATIVE,
+        "adapt_phase_window": FRACTION,
+        "clamp_active_margin_m": NON_NEGATIVE,
+        "max_swing_speed_mps": POSITIVE,  # divided by
+        "first_step_fraction": Range(gt=0, le=1),  # the first step lasts this x T: 0 divides by zero
+    }
     #: one step T: shared/limits.toml step_time_s, the MPC's step and the planner's waypoint spacing
     step_time_s: float = field(default_factory=lambda: _limits().step_time_s)
     #: commanded lateral step width W (m). The paper uses 0.4 m; see STATUS.md for the comparison.
@@ -54,6 +77,18 @@ class GaitConfig:
 
 @dataclass(frozen=True)
 class AlipConfig:
+    RANGES = {
+        "com_height_m": POSITIVE,
+        "gravity_mps2": POSITIVE,
+        "max_step_x_m": NON_NEGATIVE,
+        "min_step_y_m": NON_NEGATIVE,
+        "max_step_y_m": POSITIVE,
+        "freeze_before_touchdown_s": NON_NEGATIVE,
+        "max_heading_change_rad": NON_NEGATIVE,
+        "turn_full_below_mps": NON_NEGATIVE,
+        "turn_max_speed_mps": POSITIVE,
+        "turn_ratio_at_max_speed": Range(gt=0, le=1),
+    }
     #: H, the CoM height the laws hold (stand keyframe: 0.913 m): shared/limits.toml
     #: lip_com_height_m, the MPC's LIP height, so the step planner predicts these dynamics
     com_height_m: float = field(default_factory=lambda: _limits().lip_com_height_m)
@@ -80,6 +115,8 @@ class AlipConfig:
 class SpeedLoopConfig:
     """Per-step integrator on the sagittal speed error (docs/WALKING.md sec. 1: needed to reach the command)."""
 
+    RANGES = {"gain": NON_NEGATIVE, "clamp_mps": NON_NEGATIVE}
+
     gain: float = 0.3
     clamp_mps: float = 0.3
     enabled: bool = True
@@ -87,6 +124,7 @@ class SpeedLoopConfig:
 
 @dataclass(frozen=True)
 class SwingConfig:
+    RANGES = {"clearance_m": NON_NEGATIVE, "end_height_m": _END_HEIGHT, "xy_blend_end_phase": Range(gt=0, le=1)}
     clearance_m: float = 0.08
     end_height_m: float = -0.002  # aim 2 mm below the ground so steps last the full T (sec. 4)
     xy_blend_end_phase: float = 0.9  # horizontal blend finishes at s = 0.9 (sec. 4)
@@ -94,6 +132,7 @@ class SwingConfig:
 
 @dataclass(frozen=True)
 class TaskGains:
+    RANGES = {"kp": NON_NEGATIVE, "kd": NON_NEGATIVE, "weight": NON_NEGATIVE}
     kp: float
     kd: float
     weight: float
@@ -101,6 +140,24 @@ class TaskGains:
 
 @dataclass(frozen=True)
 class QpConfig:
+    RANGES = {
+        "com_horizontal_weight": NON_NEGATIVE,
+        "torque_regularization": NON_NEGATIVE,
+        "force_regularization": NON_NEGATIVE,
+        "internal_force_weight": NON_NEGATIVE,
+        "qdd_regularization": NON_NEGATIVE,
+        "friction_coefficient": POSITIVE,
+        "cop_half_length_m": NON_NEGATIVE,
+        "cop_half_width_m": NON_NEGATIVE,
+        "cop_half_length_stand_m": NON_NEGATIVE,
+        "cop_half_width_stand_m": NON_NEGATIVE,
+        "yaw_moment_ratio": NON_NEGATIVE,
+        "min_normal_force_n": NON_NEGATIVE,
+        "contact_velocity_damping": NON_NEGATIVE,
+        "eps_abs": POSITIVE,
+        "max_iter": Range(ge=1),
+        "preconditioner_iter": Range(ge=0),  # 0 = off
+    }
     pelvis_orientation: TaskGains = TaskGains(50.0, 15.0, 10.0)
     com_height: TaskGains = TaskGains(100.0, 20.0, 100.0)
     com_horizontal_weight: float = 100.0  # LIP feedforward only while walking (sec. 3)
@@ -141,6 +198,7 @@ class OutputGains:
     yd_r = yd_d - lam * e, damping force -kd * m * s with m the output's inertia at the stand pose.
     Closed loop (ideal): e'' + (lam + kd) e' + lam kd e = 0, i.e. the QP's PD kp = lam kd, kd = lam + kd."""
 
+    RANGES = {"lam": NON_NEGATIVE, "kd": NON_NEGATIVE}
     lam: float  # 1/s
     kd: float  # 1/s (damping per unit of the output's inertia)
 
@@ -149,6 +207,19 @@ class OutputGains:
 class PassivityConfig:
     """The passivity-based whole-body law (passivity.py, docs/PASSIVITY.md). Gains match the QP's PD
     gains through kp = lam kd, kd_pd = lam + kd (QpConfig in comments)."""
+
+    RANGES = {
+        "ankle_velocity_gain": NON_NEGATIVE,  # 0 = a passive ankle
+        "cop_half_length_m": NON_NEGATIVE,
+        "cop_half_width_m": NON_NEGATIVE,
+        "yaw_moment_ratio": NON_NEGATIVE,
+        "friction_coefficient": POSITIVE,
+        "pelvis_soft_weight": POSITIVE,  # inverted (passivity.py)
+        "contact_velocity_damping": NON_NEGATIVE,
+        "swing_end_height_m": _END_HEIGHT,
+        "qp_fallback_saturated_joints": Range(ge=0),  # 0 = off
+        "moment_weight": POSITIVE,  # inverted (passivity.py)
+    }
 
     pelvis_orientation: OutputGains = OutputGains(5.0, 10.0)  # QP 50 / 15
     com_height: OutputGains = OutputGains(10.0, 10.0)  # QP 100 / 20
@@ -190,6 +261,7 @@ CONTROLLERS = ("passivity", "qp")
 
 @dataclass(frozen=True)
 class WalkingConfig:
+    RANGES = {"control_dt_s": POSITIVE}
     #: the whole-body law: "passivity" (closed form, passivity.py) or "qp" (TSID-style QP, wbc_qp.py).
     #: Both pass the walking suite; the passivity law costs 0.42x the QP's CPU per tick, and with the
     #: QP the whole stack overloads this machine kind: the recorder fell behind and the soak and
@@ -209,14 +281,23 @@ class WalkingConfig:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"walking.controller: expected one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         a = self.alip
-        if not (0.0 <= a.turn_full_below_mps < a.turn_max_speed_mps and 0.0 < a.turn_ratio_at_max_speed <= 1.0):
+        if not a.turn_full_below_mps < a.turn_max_speed_mps:
             raise ValueError(
-                "walking.alip: need 0 <= turn_full_below_mps < turn_max_speed_mps and 0 < turn_ratio_at_max_speed <= 1"
+                f"walking.alip.turn_full_below_mps: must be < walking.alip.turn_max_speed_mps "
+                f"({a.turn_max_speed_mps}), got {a.turn_full_below_mps}"
             )
 
 
 @dataclass(frozen=True)
 class WbcServiceSettings:
+    RANGES = {
+        "gait_status_rate_hz": POSITIVE,  # a rate of 0 divided by zero at start-up
+        "step_command_timeout_s": POSITIVE,
+        "budget_us": POSITIVE,
+        "stop_forward_min_mps": NON_NEGATIVE,
+        "max_state_age_s": NON_NEGATIVE,  # 0 = off
+        "rt_stand_after_s": NON_NEGATIVE,
+    }
     #: and at every touchdown. 25 Hz: the MPC re-plans at 10 Hz and at touchdowns; every message
     #: costs its four subscribers ~0.15 ms of CPU each on this machine kind
     gait_status_rate_hz: float = 25.0
@@ -235,18 +316,6 @@ class WbcServiceSettings:
     #: ... and stand this long after the guard trips (two steps in place, instead of the 2 s
     #: command timeout: single support is what a 20-50 ms torque outage knocks over)
     rt_stand_after_s: float = 0.7
-
-    def validate(self) -> None:
-        positive = ("gait_status_rate_hz", "step_command_timeout_s", "budget_us")
-        non_negative = ("stop_forward_min_mps", "max_state_age_s", "rt_stand_after_s")
-        for key in positive:
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v > 0.0):  # a rate of 0 divided by zero at start-up
-                raise ValueError(f"service.{key}: expected a finite number > 0, got {v}")
-        for key in non_negative:
-            v = getattr(self, key)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"service.{key}: expected a finite number >= 0, got {v}")
 
 
 @dataclass(frozen=True)

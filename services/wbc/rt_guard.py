@@ -21,9 +21,18 @@ from __future__ import annotations
 
 import dataclasses
 
+from shared.config import FRACTION, POSITIVE, Range
+
 
 @dataclasses.dataclass(frozen=True)
 class RtGuardConfig:
+    RANGES = {
+        "window_s": POSITIVE,
+        "bad_fraction": FRACTION,
+        "good_fraction": FRACTION,
+        "max_gap_s": POSITIVE,
+        "recover_windows": Range(ge=1),
+    }
     enabled: bool = True
     window_s: float = 0.5
     bad_fraction: float = 0.25
@@ -34,10 +43,11 @@ class RtGuardConfig:
     recover_windows: int = 10
 
     def validate(self) -> None:
-        if not (self.window_s > 0.0 and self.max_gap_s > 0.0 and self.recover_windows >= 1):
-            raise ValueError("service.rt_guard: window_s and max_gap_s must be > 0, recover_windows >= 1")
-        if not (0.0 <= self.good_fraction <= self.bad_fraction <= 1.0):
-            raise ValueError("service.rt_guard: need 0 <= good_fraction <= bad_fraction <= 1")
+        if not self.good_fraction <= self.bad_fraction:
+            raise ValueError(
+                f"service.rt_guard.good_fraction: must be <= service.rt_guard.bad_fraction "
+                f"({self.bad_fraction}), got {self.good_fraction}"
+            )
 
 
 class RtGuard:

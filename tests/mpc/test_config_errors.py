@@ -18,5 +18,5 @@ from shared.config import ConfigError, from_dict
     ],
 )
 def test_mpc_settings_errors_name_the_key(table: dict, key: str):
-    with pytest.raises(ConfigError, match=rf"{key}: expected"):
+    with pytest.raises(ConfigError, match=rf"{key}'?: expected"):
         from_dict(table, MpcConfig, "test")

@@ -75,7 +75,7 @@ def test_exclude_ids_need_a_dataset_and_must_be_ints() -> None:
         from_dict({"crowd": {"dataset_exclude_ids": [1]}}, SimConfig, "test")
     with pytest.raises(ConfigError, match=r"crowd.dataset_exclude_ids\[0\]': expected int"):
         from_dict({"crowd": {"dataset": "x.txt", "dataset_exclude_ids": ["p1"]}}, SimConfig, "test")
-    with pytest.raises(ConfigError, match="robot.goal_tolerance_m must be > 0"):
+    with pytest.raises(ConfigError, match="robot.goal_tolerance_m': expected > 0"):
         from_dict({"robot": {"goal_tolerance_m": 0.0}}, SimConfig, "test")
 
 

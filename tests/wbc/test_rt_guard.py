@@ -56,5 +56,7 @@ def test_disabled_guard_does_nothing():
     "bad", [{"window_s": 0.0}, {"recover_windows": 0}, {"good_fraction": 0.5, "bad_fraction": 0.2}, {"max_gap_s": -1.0}]
 )
 def test_nonsense_settings_are_config_errors(bad: dict):
-    with pytest.raises(ConfigError, match="rt_guard"):
-        from_dict(bad, RtGuardConfig)
+    from services.wbc.config import WbcConfig
+
+    with pytest.raises(ConfigError, match=r"service\.rt_guard\.\w+'?: (expected|must be)"):
+        from_dict({"service": {"rt_guard": bad}}, WbcConfig)

@@ -23,7 +23,7 @@ from shared.config import ConfigError, from_dict
     ],
 )
 def test_nonsense_service_settings_are_rejected(key: str, value: float):
-    with pytest.raises(ConfigError, match=rf"service\.{key}\W*: expected a finite"):
+    with pytest.raises(ConfigError, match=rf"service\.{key}'?: expected (a finite|> 0|>= 0)"):
         from_dict({"service": {key: value}}, WbcConfig, "test")
 
 
@@ -40,6 +40,5 @@ def test_cli_names_the_set_override_and_exits_2():
         timeout=60,
     )
     assert out.returncode == 2, out
-    assert "with --set service.gait_status_rate_hz" in out.stderr
-    assert "service.gait_status_rate_hz: expected a finite number > 0" in out.stderr
+    assert "--set service.gait_status_rate_hz: expected > 0, got 0" in out.stderr  # names --set, not the file
     assert "Traceback" not in out.stderr

@@ -24,7 +24,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -132,6 +134,8 @@ class EpisodeResult:
     mcap: str = ""
     log_dir: str = ""
     error: str = ""
+    #: why the episode ended (END_REASONS): the robot's outcome, or what cut it short
+    end_reason: str = ""
 
 
 def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float, float], tol: float) -> LaunchSpec:
@@ -348,6 +352,40 @@ class EpisodeMonitor:
         return r
 
 
+#: goal (reached and lingered), fall, collision (at the end, with the goal not reached), time_limit
+#: (simulation seconds), wall_timeout (wall seconds: the stack ran too slowly), interrupted
+#: (SIGINT/SIGTERM), error (the stack failed to start or broke)
+END_REASONS = ("goal", "fall", "collision", "time_limit", "wall_timeout", "interrupted", "error")
+
+
+def end_reason(result: EpisodeResult, cut: str) -> str:
+    """Why an episode ended: what cut it (``cut``: the loop's own reason) unless the robot's
+    outcome says more (a fall ends an episode at once; a collision marks one that ran out)."""
+    if result.error and cut not in ("interrupted",):
+        return "error"
+    if cut in ("interrupted", "wall_timeout"):
+        return cut
+    if result.falls:
+        return "fall"
+    if result.goal_reached:
+        return "goal"
+    if result.collisions:
+        return "collision"
+    return "time_limit" if cut in ("time_limit", "") else cut
+
+
+def _stop_then(stop: threading.Event, previous: Any) -> Callable[[int, Any], None]:
+    """A signal handler that ends the episode cleanly and also tells whoever handled the signal
+    before (an evaluation worker must know it is to stop after this episode)."""
+
+    def handler(signum: int, frame: Any) -> None:
+        stop.set()
+        if callable(previous) and previous not in (signal.default_int_handler,):
+            previous(signum, frame)
+
+    return handler
+
+
 def run_episode(
     spec: EpisodeSpec, out_dir: Path, *, quiet: bool = True, progress=None
 ) -> tuple[EpisodeResult, EpisodeMonitor]:
@@ -369,11 +407,12 @@ def run_episode(
     bus: Bus | None = None
     error = ""
     stop_requested = threading.Event()
+    cut: list[str] = []  # what ended the wait loop
     cpu_share: dict[str, float] = {}
     previous = {}
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda *_: stop_requested.set())
+            previous[sig] = signal.signal(sig, _stop_then(stop_requested, signal.getsignal(sig)))
     try:
         launcher.start()
         bus = Bus("monitor", namespace=namespace, router=env[ENV_ROUTER])
@@ -385,13 +424,21 @@ def run_episode(
         def finished() -> bool:
             if not cpu0 and monitor.t_start is not None:
                 cpu0.append((time.monotonic(), launcher.cpu_seconds()))
-            if monitor.done.is_set() or stop_requested.is_set():
-                return True
-            if monitor.t_goal is not None and monitor.t_last - monitor.t_goal >= spec.linger_s:
+            if stop_requested.is_set():
+                cut.append("interrupted")
+            elif monitor.done.is_set():
+                cut.append("fall")
+            elif monitor.t_goal is not None and monitor.t_last - monitor.t_goal >= spec.linger_s:
+                cut.append("goal")
+            elif monitor.elapsed() >= spec.time_limit_s:
+                cut.append("time_limit")
+            elif time.monotonic() > deadline_wall:
+                cut.append("wall_timeout")
+            if cut:
                 return True
             if progress is not None:
                 progress(monitor)
-            return monitor.elapsed() >= spec.time_limit_s or time.monotonic() > deadline_wall
+            return False
 
         launcher.run(until=finished)
         if cpu0:
@@ -412,6 +459,7 @@ def run_episode(
     else:
         result = monitor.result(spec, tuple(robot.start_m))
     result.error = error
+    result.end_reason = end_reason(result, cut[0] if cut else "")
     result.cpu_vcpu = cpu_share
     result.wall_time_s = time.monotonic() - wall0
     result.log_dir = str(out_dir)

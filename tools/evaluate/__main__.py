@@ -24,7 +24,10 @@ import argparse
 import concurrent.futures as cf
 import json
 import multiprocessing as mp
+import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -34,8 +37,7 @@ from services.sim.scenario import list_scenarios
 from tools.demo.episode import EpisodeSpec
 from tools.evaluate.eth_ucy import episode_spec, substitution_episodes
 from tools.evaluate.report import closest_pair, eth_ucy_report, summary_table, write_figures
-from tools.evaluate.runner import run_job
-from tools.launch.launcher import die_with_parent
+from tools.evaluate.runner import run_job, worker_init
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         figs = write_figures(out, results, name="fig4cd_eth_ucy.png", choose=closest_pair)
         print(text)
         print(f"results: {out / 'results.jsonl'}; figures: {', '.join(str(f) for f in figs)}")
-        return 0
+        return _exit_code()
     scenarios = [s for s in args.scenarios.split(",") if s]
     unknown = [s for s in scenarios if s not in list_scenarios() and not Path(s).is_file()]
     if unknown:
@@ -136,34 +138,84 @@ def main(argv: list[str] | None = None) -> int:
     figs = write_figures(out, results)
     print(table)
     print(f"results: {out / 'results.jsonl'}; figures: {', '.join(str(f) for f in figs)}")
-    return 0
+    return _exit_code()
+
+
+_signalled: list[int] = []  # the signal that stopped the evaluation, if one did
+
+
+def _exit_code() -> int:
+    """0, or 128 + the signal that stopped the run (what a shell reports for a killed job)."""
+    return 128 + _signalled[0] if _signalled else 0
+
+
+STOP_GRACE_S = 4.0  # SIGINT/SIGTERM: workers get this long to stop their stacks, then SIGKILL
 
 
 def _run(jobs: list[tuple], out: Path, workers: int) -> list[dict]:
-    """All episodes in ``workers`` processes, one progress bar; results.jsonl written as they finish."""
+    """All episodes in ``workers`` processes, one progress bar; results.jsonl written as they finish.
+
+    SIGINT/SIGTERM stop the whole tree within 5 s: pending episodes are cancelled, each worker is
+    told to stop (its running episode ends as ``interrupted`` and its stack is stopped; it then
+    exits instead of taking the next job), and workers still there after ``STOP_GRACE_S`` are
+    killed (their launchers' stacks follow through PDEATHSIG)."""
     results: list[dict] = []
     ctx = mp.get_context("spawn")
-    with (
-        # workers (and through their launchers every stack) die with this process, even by SIGKILL
-        cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=die_with_parent) as pool,
-        (out / "results.jsonl").open("w") as fh,
-    ):
-        futures = {pool.submit(run_job, job): job for job in jobs}
-        bar = tqdm(cf.as_completed(futures), total=len(futures), desc="episodes", unit="ep")
-        for fut in bar:
-            try:
-                r = fut.result()
-            except Exception as exc:  # noqa: BLE001 - one broken episode must not lose the others
-                job = futures[fut]
-                r = {"error": f"{type(exc).__name__}: {exc}", "success": False, "planner": job[0].planner}
-                if len(job) > 2:
-                    r.update(job[2])
-            results.append(r)
-            fh.write(json.dumps(r, default=float) + "\n")
-            fh.flush()
-            ok = sum(1 for x in results if x.get("success"))
-            bar.set_postfix(success=f"{ok}/{len(results)}")
+    stop = threading.Event()
+    def on_signal(signum: int, _frame: object) -> None:
+        _signalled.append(signum)
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=worker_init)
+    try:
+        with (out / "results.jsonl").open("w") as fh:
+            futures = {pool.submit(run_job, job): job for job in jobs}
+            pending = set(futures)
+            bar = tqdm(total=len(futures), desc="episodes", unit="ep")
+            while pending and not stop.is_set():
+                done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    results.append(_row(fut, futures[fut]))
+                    fh.write(json.dumps(results[-1], default=float) + "\n")
+                    fh.flush()
+                    bar.update(1)
+                    ok = sum(1 for x in results if x.get("success"))
+                    bar.set_postfix(success=f"{ok}/{len(results)}")
+            bar.close()
+    finally:
+        if stop.is_set():
+            _stop_workers(pool)
+            print(f"evaluation stopped: {len(results)} of {len(jobs)} episodes done", file=sys.stderr)
+        pool.shutdown(wait=not stop.is_set(), cancel_futures=True)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return results
+
+
+def _row(fut: cf.Future, job: tuple) -> dict:
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 - one broken episode must not lose the others
+        r = {"error": f"{type(exc).__name__}: {exc}", "success": False, "planner": job[0].planner}
+        r["end_reason"] = "error"
+        if len(job) > 2:
+            r.update(job[2])
+        return r
+
+
+def _stop_workers(pool: cf.ProcessPoolExecutor) -> None:
+    procs = list(getattr(pool, "_processes", {}).values())
+    for p in procs:
+        if p.is_alive():
+            os.kill(p.pid, signal.SIGTERM)
+    end = time.monotonic() + STOP_GRACE_S
+    for p in procs:
+        p.join(max(0.0, end - time.monotonic()))
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
 
 
 if __name__ == "__main__":

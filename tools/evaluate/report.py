@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -94,6 +94,10 @@ def summary_table(results: list[dict], group_label: str = "scenario") -> str:
             )
         name = f"**{scen}**" if scen == "ALL" else scen
         lines.append(f"| {planner} | {name} | " + " | ".join(cells) + " |")
+    reasons = Counter(r.get("end_reason") or "unknown" for r in results)
+    if reasons:
+        lines.append("")
+        lines.append("Episodes ended by: " + ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())))
     errors = [r for r in results if r.get("error")]
     if errors:
         lines.append("")

@@ -9,15 +9,37 @@ importable under that name in a worker (AttributeError: Can't get attribute '_ru
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
 from pathlib import Path
 
 from tools.demo.episode import EpisodeSpec, run_episode
+from tools.launch.launcher import die_with_parent
+
+_stopping = False  # set by SIGINT/SIGTERM: finish (stop) the running episode, then exit
+
+
+def _on_stop(_signum: int, _frame: object) -> None:
+    global _stopping
+    _stopping = True
+
+
+def worker_init() -> None:
+    """Pool worker start-up: die with the evaluation (even by SIGKILL), and on SIGINT/SIGTERM
+    stop the running episode's stack and exit instead of taking the next job."""
+    die_with_parent()
+    signal.signal(signal.SIGTERM, _on_stop)
+    signal.signal(signal.SIGINT, _on_stop)
 
 
 def run_job(args: tuple[EpisodeSpec, str] | tuple[EpisodeSpec, str, dict]) -> dict:
     """One episode; an optional third item (e.g. the ETH/UCY substitution) is merged into the row."""
     spec, out = args[0], args[1]
-    result, _ = run_episode(spec, Path(out))
+    if _stopping:
+        os._exit(0)
+    result, _ = run_episode(spec, Path(out))  # chains its own signal handler to _on_stop
+    if _stopping:
+        os._exit(0)  # the evaluation is being stopped: no next job (its episode.json is written)
     row = dataclasses.asdict(result)
     if len(args) > 2:
         row.update(args[2])
