@@ -5,6 +5,8 @@ stream is never locked out (issue 14)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from services.mpc.config import load_mpc_config
@@ -14,10 +16,14 @@ from services.wbc.config import WbcConfig
 from services.wbc.service import WbcService
 from shared import msgs, topics
 from shared.transport import Bus, encoding_for
+from shared.transport_qos import QoS
 from tests.conftest import robot_state, wait_for, wait_matched
 from tests.sim.helpers import sim_config
 
 U64 = 2**64 - 1
+# the stack's key and type, but BLOCK congestion: on a loaded CI box CONTROL's DROP may shed a few
+# states, and these tests count every one
+ROBOT_STATE = dataclasses.replace(topics.ROBOT_STATE, qos=QoS.PLAN)
 
 
 def _state(core: SimCore, seq: int = 0) -> msgs.RobotState:
@@ -29,66 +35,70 @@ def _state(core: SimCore, seq: int = 0) -> msgs.RobotState:
     return m
 
 
-def test_a_forged_sender_with_a_huge_seq_cannot_lock_out_the_real_stream(router_endpoint, namespace):
+@pytest.fixture
+def wbc_sim_intruder(router_endpoint, namespace):
+    """A configured WBC service (no loop: its callbacks run on Zenoh's thread), a sim peer and an
+    intruder peer, each its own session."""
+    with (
+        Bus("wbc", namespace=namespace) as bus,
+        Bus("sim", namespace=namespace) as sim,
+        Bus("x", namespace=namespace) as x,
+    ):
+        svc = WbcService(bus, WbcConfig(), realtime=False)
+        svc.configure()
+        yield svc, sim, x
+
+
+def test_a_forged_sender_with_a_huge_seq_cannot_lock_out_the_real_stream(wbc_sim_intruder):
     """One RobotState claiming source "sim" with seq 2^64-1 made the WBC drop every real state
     (11,067 in 11 s, the robot fell). Now it is one counted drop or its own stream; the real
     states keep being answered."""
-    with (
-        Bus("wbc", namespace=namespace) as bus,
-        Bus("sim", namespace=namespace) as sim,
-        Bus("x", namespace=namespace) as x,
-    ):
-        svc = WbcService(bus, WbcConfig(), realtime=False)
-        svc.configure()
-        cmds: list[msgs.JointCommand] = []
-        sim.subscribe(topics.JOINT_COMMAND, cmds.append)
-        real = sim.publisher(topics.ROBOT_STATE)
-        forged = x.session.declare_publisher(
-            x.key(topics.ROBOT_STATE.key), encoding=encoding_for(topics.ROBOT_STATE.schema)
-        )
-        wait_matched(real, forged)
-        core = SimCore(sim_config(crowd={"scenario": ""}))
+    svc, sim, x = wbc_sim_intruder
+    bus = svc.bus
+    cmds: list[msgs.JointCommand] = []
+    sim.subscribe(topics.JOINT_COMMAND, cmds.append)
+    real = sim.publisher(ROBOT_STATE)
+    forged = x.session.declare_publisher(
+        x.key(topics.ROBOT_STATE.key), encoding=encoding_for(topics.ROBOT_STATE.schema)
+    )
+    wait_matched(real, forged)
+    core = SimCore(sim_config(crowd={"scenario": ""}))
+    real.publish(_state(core), sim_time_s=core.time_s)
+    assert wait_for(lambda: len(cmds) == 1)
+    forged.put(_state(core, seq=U64).SerializeToString())  # forged name and seq, its own session
+    forged.put(_state(core, seq=U64).SerializeToString())  # and its replay
+    for _ in range(200):
+        core.step_tick()
         real.publish(_state(core), sim_time_s=core.time_s)
-        assert wait_for(lambda: len(cmds) == 1)
-        forged.put(_state(core, seq=U64).SerializeToString())  # forged name and seq, its own session
-        forged.put(_state(core, seq=U64).SerializeToString())  # and its replay
-        for _ in range(200):
-            core.step_tick()
-            real.publish(_state(core), sim_time_s=core.time_s)
-        assert wait_for(lambda: cmds and cmds[-1].for_tick == core.tick), (len(cmds), svc.counters.as_dict())
-        key = bus.key(topics.ROBOT_STATE.key)
-        c = svc.counters
-        assert len({m.for_tick for m in cmds}) == 201  # every real state answered
-        assert c[f"{key}:duplicate"] == 1  # the forged replay
-        assert svc.rejected_inputs() == []  # the WBC acts on its input: not "inputs_rejected"
-        d = {n.name: n.value for n in svc.diagnostics().counters}
-        assert all(v <= U64 for v in d.values())  # nothing overflows the uint64 field
+    assert wait_for(lambda: cmds and cmds[-1].for_tick == core.tick), (len(cmds), svc.counters.as_dict())
+    key = bus.key(topics.ROBOT_STATE.key)
+    c = svc.counters
+    assert len({m.for_tick for m in cmds}) == 201  # every real state answered
+    assert c[f"{key}:duplicate"] == 1  # the forged replay
+    assert svc.rejected_inputs() == []  # the WBC acts on its input: not "inputs_rejected"
+    d = {n.name: n.value for n in svc.diagnostics().counters}
+    assert all(v <= U64 for v in d.values())  # nothing overflows the uint64 field
 
 
-def test_states_from_another_timeline_do_not_reset_the_gait(router_endpoint, namespace):
+def test_states_from_another_timeline_do_not_reset_the_gait(wbc_sim_intruder):
     """30 fake states with seq 1, tick 0 reset the WBC's gait 22 times. Now none does."""
-    with (
-        Bus("wbc", namespace=namespace) as bus,
-        Bus("sim", namespace=namespace) as sim,
-        Bus("x", namespace=namespace) as x,
-    ):
-        svc = WbcService(bus, WbcConfig(), realtime=False)
-        svc.configure()
-        answered: list[int] = []
-        sim.subscribe(topics.JOINT_COMMAND, lambda m: answered.append(m.for_tick))
-        real, fake = sim.publisher(topics.ROBOT_STATE), x.publisher(topics.ROBOT_STATE)
-        wait_matched(real, fake)
-        core = SimCore(sim_config(crowd={"scenario": ""}))
-        for _ in range(50):
-            core.step_tick()
-        fake_state = _state(SimCore(sim_config(crowd={"scenario": ""})))  # tick 0
-        for _ in range(30):
-            core.step_tick()
-            real.publish(_state(core), sim_time_s=core.time_s)
-            fake.publish(fake_state)
-        assert wait_for(lambda: answered and answered[-1] == core.tick)
-        assert svc.counters["sim_restarts"] == 0 and svc.counters["state_tick_refused"] == 30
-        assert 0 not in answered  # no command for the fake tick either
+    svc, sim, x = wbc_sim_intruder
+    answered: list[int] = []
+    sim.subscribe(topics.JOINT_COMMAND, lambda m: answered.append(m.for_tick))
+    real, fake = sim.publisher(ROBOT_STATE), x.publisher(ROBOT_STATE)
+    wait_matched(real, fake)
+    core = SimCore(sim_config(crowd={"scenario": ""}))
+    for _ in range(50):
+        core.step_tick()
+    fake_state = _state(SimCore(sim_config(crowd={"scenario": ""})))  # tick 0
+    for _ in range(30):
+        core.step_tick()
+        real.publish(_state(core), sim_time_s=core.time_s)
+        fake.publish(fake_state)
+    # two sessions: the fakes may arrive after the last real state
+    assert wait_for(lambda: answered and answered[-1] == core.tick and svc.counters["state_tick_refused"] == 30)
+    assert svc.counters["sim_restarts"] == 0
+    assert 0 not in answered  # no command for the fake tick either
 
 
 def test_a_mislabelled_payload_is_refused_not_applied(router_endpoint, namespace):
@@ -174,10 +184,9 @@ def test_a_service_that_accepts_nothing_says_inputs_rejected(router_endpoint, na
         pub = x.publisher(topics.ROBOT_STATE)
         wait_matched(pub)
         assert svc.diagnostics().state == "active"
-        for _ in range(20):
-            pub.publish(msgs.RobotState())  # the wrong shape: every one refused
         key = bus.key(topics.ROBOT_STATE.key)
-        assert wait_for(lambda: bus.counters[f"{key}:bad_shape"] == 20)
+        # the wrong shape: every one refused (CONTROL is a DROP topic: send until 20 arrived)
+        assert wait_for(lambda: (pub.publish(msgs.RobotState()), bus.counters[f"{key}:bad_shape"] >= 20)[1])
         d = svc.diagnostics()
         assert d.state == "inputs_rejected" and svc.counters["inputs_rejected"] == 1
         assert svc.diagnostics().state == "active"  # nothing received since: no verdict

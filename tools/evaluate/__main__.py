@@ -162,6 +162,7 @@ def _run(jobs: list[tuple], out: Path, workers: int) -> list[dict]:
     results: list[dict] = []
     ctx = mp.get_context("spawn")
     stop = threading.Event()
+
     def on_signal(signum: int, _frame: object) -> None:
         _signalled.append(signum)
         stop.set()
