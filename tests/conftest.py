@@ -98,6 +98,20 @@ def wait_matched(*publishers: object, timeout: float = 5.0) -> None:
     assert wait_for(lambda: all(matched(p) for p in publishers), timeout), "no subscriber matched"
 
 
+@pytest.fixture
+def cpu_hog():
+    """One competing CPU-bound process for the test's duration: the load the stack must hold
+    real time under (the "slow end" check of the developers' guide)."""
+    import subprocess
+
+    proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        yield proc
+    finally:
+        proc.kill()
+        proc.wait()
+
+
 @contextlib.contextmanager
 def running(service):
     """Run a Service's lifecycle on a thread (as its process would), stop and close it after."""

@@ -8,8 +8,9 @@ Rate: input-driven; the controller runs inline on Zenoh's receive thread (no han
 
 Failure behaviour (docs/ARCHITECTURE.md): no fresh state -> no command (the sim's damping takes over);
 no step command (or a STOP, or one older than ``step_command_timeout_s``) -> the controller
-walks in place, then stands. A robot state whose tick goes backwards comes from a restarted
-sim (a new world): the controller resets its gait and starts standing from that state.
+walks in place, then stands. Robot-state ticks going back consistently (3 in order), or the
+sim's liveliness token coming back, mean a restarted sim (a new world): the controller resets
+its gait and starts standing from that state. A single state off the tick line is refused.
 
 Step command semantics (MPC -> controller):
 - ``for_step_index`` k: the command is consumed at the start of step k (the controller applies its

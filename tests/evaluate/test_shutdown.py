@@ -12,6 +12,7 @@ from pathlib import Path
 import psutil
 import pytest
 
+from tests.conftest import wait_for
 from tools.demo.episode import END_REASONS, EpisodeResult, end_reason
 from tools.evaluate.report import summary_table
 
@@ -72,9 +73,7 @@ def test_a_signal_stops_the_whole_evaluation_tree_within_5_s(tmp_path: Path, sig
     )  # fmt: skip
     try:
         # wait until both workers run a stack (launcher -> sim, wbc, ...)
-        end = time.monotonic() + 120
-        while time.monotonic() < end and _sims(_tree(proc.pid)) < 2:
-            time.sleep(0.2)
+        wait_for(lambda: _sims(_tree(proc.pid)) >= 2, timeout=120, poll_s=0.2)
         tree = _tree(proc.pid)
         assert _sims(tree) == 2, "both episodes running"
         os.kill(proc.pid, sig)

@@ -19,6 +19,17 @@ pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 
 def test_two_minute_soak_loses_nothing(tmp_path):
+    res = _soak_checked(tmp_path)
+    assert res.stalls == {}, res.stalls  # a quiet machine: the watchdog must not cry wolf
+
+
+def test_two_minute_soak_under_a_cpu_hog_loses_nothing_recorded(tmp_path, cpu_hog):
+    """The recorder keeps up with the full stack plus one competing CPU-bound process: nothing
+    of a BLOCK-class topic is missing from the log (issue 14: 13,933 were)."""
+    _soak_checked(tmp_path)
+
+
+def _soak_checked(tmp_path):
     res = run_soak(2.0, 30.0, tmp_path / "soak", "standing_group", quiet=True)
     by_topic = {r["topic"]: r for r in res.topics}
     for rel in ("state/robot", "cmd/joint", "gait/status", "plan/step", "plan/path", "crowd/state", "diag/sim"):
@@ -34,3 +45,4 @@ def test_two_minute_soak_loses_nothing(tmp_path):
         assert svc in res.rss
         # 2 minutes is short: a loose bound that still catches a leak of a few KB per tick
         assert res.rss[svc]["growth_pct"] < 15.0, (svc, res.rss[svc])
+    return res
