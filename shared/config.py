@@ -79,12 +79,29 @@ def _loc(file: str, key: str) -> str:
     return f"{file}: key '{key}'"
 
 
-def _check_range(value: Any, rng: Range, file: str, key: str) -> None:
+def _violation(value: Any, rng: Range, key: str) -> tuple[str, Any] | None:
+    """(key, value) of the first number in ``value`` (one, or a list/tuple) outside ``rng``."""
     values = value if isinstance(value, (list, tuple)) else (value,)
     for i, v in enumerate(values):
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and not rng.contains(v):
-            k = f"{key}[{i}]" if values is value else key
-            raise ConfigError(f"{_loc(file, k)}: expected {rng.describe()}, got {v!r}")
+        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if number and not (math.isfinite(v) and rng.contains(v)):
+            return (f"{key}[{i}]" if values is value else key), v
+    return None
+
+
+def _check_range(value: Any, rng: Range, file: str, key: str) -> None:
+    bad = _violation(value, rng, key)
+    if bad is not None:
+        raise ConfigError(f"{_loc(file, bad[0])}: expected {rng.describe()}, got {bad[1]!r}")
+
+
+def check_ranges(obj: Any, prefix: str = "") -> None:
+    """Check a config dataclass built in code against its ``RANGES`` (the loader does this for
+    values from files); ValueError naming ``<prefix><key>``."""
+    for name, rng in getattr(obj, "RANGES", {}).items():
+        bad = _violation(getattr(obj, name), rng, f"{prefix}{name}")
+        if bad is not None:
+            raise ValueError(f"{bad[0]}: expected {rng.describe()}, got {bad[1]!r}")
 
 
 def ranges_missing(cls: type) -> list[str]:

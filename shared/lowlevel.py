@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import ipaddress
-import math
 import os
 import socket
 import struct
@@ -39,7 +38,7 @@ from typing import Any
 from google.protobuf.message import Message
 
 from shared import msgs, topics
-from shared.config import Range
+from shared.config import Range, check_ranges
 from shared.counters import Counters
 from shared.topics import Topic
 from shared.transport import Bus, Intake, stamp_header
@@ -78,11 +77,7 @@ class LinkConfig:
         host, port = parse_address(self.bind, "link.bind")
         if not ipaddress.ip_address(host).is_loopback:
             raise ValueError(f"link.bind: {self.bind!r} is not a loopback address (the link is host-local)")
-        # the loader checks RANGES; LowLevelLink calls validate() on configs built in code too
-        for name, rng in self.RANGES.items():
-            v = getattr(self, name)
-            if not (math.isfinite(v) and rng.contains(v)):
-                raise ValueError(f"link.{name}: expected {rng.describe()}, got {v!r}")
+        check_ranges(self, "link.")  # the loader checks RANGES; LowLevelLink validates configs built in code
 
 
 def parse_address(text: str, what: str = "address") -> tuple[str, int]:

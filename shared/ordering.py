@@ -26,7 +26,6 @@ JUMP = 3  # too far ahead, not (yet) consistent
 RESTART = 4  # adopted: a consistent stream behind the old one (the sender restarted)
 RESUME = 5  # adopted: a consistent stream far ahead (a long outage)
 
-ACCEPTED = (ACCEPT, RESTART, RESUME)
 DROP_REASON = {DUPLICATE: "duplicate", OUT_OF_ORDER: "out_of_order", JUMP: "seq_jump"}
 
 

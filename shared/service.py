@@ -127,7 +127,7 @@ def check_ports(service: Service) -> None:
 
 
 class Service:
-    """Base class. Subclasses set ``name`` and override ``configure``/``step``."""
+    """Base class. Subclasses set ``name`` and ``ports`` and override ``configure``/``update``."""
 
     name = "service"
     #: what it subscribes to and publishes (None: dynamic, e.g. the recorder's ``**``)
@@ -254,8 +254,8 @@ class Service:
         now = time.monotonic_ns()
         out: dict[Topic, Message] = {}
         for topic, (slot, max_age_s) in self._inputs.items():
-            msg = slot.msg
-            if msg is not None and (max_age_s == math.inf or (now - slot.arrival_ns) * 1e-9 <= max_age_s):
+            msg = slot.fresh(max_age_s, now)
+            if msg is not None:
                 out[topic] = msg
         return out
 

@@ -223,19 +223,19 @@ class DeferredSender:
 
     def __init__(self, capacity: int = DEFERRED_CAPACITY) -> None:
         self.capacity = capacity
-        self._items: collections.deque[tuple[Publisher, bytes, int]] = collections.deque()
+        self._items: collections.deque[tuple[Publisher, bytes]] = collections.deque()
         self._wake = threading.Event()
         self._busy = False  # a payload is between popleft and put
         self._closing = False
         self._thread: threading.Thread | None = None
         self._start_lock = threading.Lock()
 
-    def submit(self, pub: Publisher, payload: bytes, seq: int = 0) -> bool:
+    def submit(self, pub: Publisher, payload: bytes) -> bool:
         if self._closing or len(self._items) >= self.capacity:
             return False
         if self._thread is None:
             self._start()
-        self._items.append((pub, payload, seq))
+        self._items.append((pub, payload))
         self._wake.set()
         return True
 
@@ -258,9 +258,9 @@ class DeferredSender:
             wake.clear()
             while items:
                 self._busy = True
-                pub, payload, seq = items.popleft()
+                pub, payload = items.popleft()
                 try:
-                    pub._put(payload, seq)
+                    pub._put(payload)
                     pub.sent += 1
                 except Exception:  # noqa: BLE001 - a closed session on shutdown; count, go on
                     pub.deferred_dropped += 1
@@ -368,13 +368,13 @@ class Publisher(Generic[M]):
             stamp_header(msg.header, self._seq, stamp, self._source, cause, plan, sim_time_s)
         payload = msg.SerializeToString()
         if self._sender is None:
-            self._put(payload, self._seq)
+            self._put(payload)
             self.sent += 1
-        elif not self._sender.submit(self, payload, self._seq):
+        elif not self._sender.submit(self, payload):
             self.deferred_dropped += 1
         return stamp
 
-    def _put(self, payload: bytes, seq: int) -> None:
+    def _put(self, payload: bytes) -> None:
         # the sample names its publishing entity (Intake orders sequence numbers per entity). An
         # attachment, not zenoh's SourceInfo: reading that costs a subscriber ~6 us per sample here,
         # reading the attachment ~1.5 us
@@ -410,9 +410,9 @@ class Intake(Generic[M]):
     adopted on consistent evidence.
 
     Sequence numbers are ordered per sender stream (shared/ordering.py): the publishing Zenoh
-    entity when the sample names it (its attachment), else the header's ``source``. One forged or corrupted
-    sequence number is refused and cannot lock the real stream out; a stream behind or far ahead
-    is adopted only after ``SEQ_EVIDENCE`` messages that continue it in order.
+    entity when the sample names it (its attachment), else the header's ``source``. One forged or
+    corrupted sequence number is refused and cannot lock the real stream out; a stream behind or
+    far ahead is adopted only after ``SEQ_EVIDENCE`` messages that continue it in order.
     """
 
     def __init__(

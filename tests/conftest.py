@@ -63,16 +63,11 @@ def namespace(request) -> str:
 
 def robot_state(**fields: object) -> msgs.RobotState:
     """A RobotState within its bounds (shared/msgs/bounds.py): every array at its length."""
-    m = msgs.RobotState(
-        joint_position_rad=[0.0] * 20,
-        joint_velocity_radps=[0.0] * 20,
-        gt_base_position_m=[0.0, 0.0, 1.0],
-        gt_base_quat_wxyz=[1.0, 0.0, 0.0, 0.0],
-        gt_base_linvel_world_mps=[0.0] * 3,
-        gt_base_angvel_body_radps=[0.0] * 3,
-        left_foot_force_n=[0.0] * 3,
-        right_foot_force_n=[0.0] * 3,
-    )
+    from shared.msgs.bounds import minimal_message
+
+    m = minimal_message(msgs.RobotState)
+    m.gt_base_position_m[2] = 1.0
+    m.gt_base_quat_wxyz[0] = 1.0
     for k, v in fields.items():
         setattr(m, k, v)
     return m

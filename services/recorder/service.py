@@ -154,7 +154,7 @@ class RecorderService(Service):
                 now = time.monotonic_ns()
                 if n:
                     self.consumed += n
-                    self.note_lag(now - oldest_ns, now)
+                    self.note_lag(now - oldest_ns)
                 if now >= next_flush:
                     self._flush(now)
                     next_flush = max(next_flush + period_ns, time.monotonic_ns() + period_ns // 10)
@@ -180,7 +180,7 @@ class RecorderService(Service):
         finally:
             self._writer_done.set()
 
-    def note_lag(self, lag_ns: int, now_ns: int) -> None:
+    def note_lag(self, lag_ns: int) -> None:
         """Never silently behind: the lag is in diagnostics (``lag_ms``, ``lag_peak_ms``), and
         crossing ``BEHIND_S`` (and coming back under half of it) is an event and a state change."""
         self.lag_ns = lag_ns

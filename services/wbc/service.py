@@ -113,6 +113,7 @@ class WbcService(Service):
         self._step_cmd: msgs.StepCommand | None = None
         self._step_cmd_arrival_ns = 0
         self._step_cmd_forwarded_seq = 0
+        self._step_cmd_timeout_ns = int(config.service.step_command_timeout_s * 1e9)
         self._ticks = OrderedStream(TICK_MAX_JUMP, TICK_EVIDENCE)
         self._ticks_seen = False
         self._sim_gone = False
@@ -151,7 +152,7 @@ class WbcService(Service):
         inputs = self._inputs_now
         inputs[topics.ROBOT_STATE] = state
         cmd = self._step_cmd
-        if cmd is not None and (t0 - self._step_cmd_arrival_ns) * 1e-9 > self.config.service.step_command_timeout_s:
+        if cmd is not None and t0 - self._step_cmd_arrival_ns > self._step_cmd_timeout_ns:
             if cmd.header.seq != self._step_cmd_forwarded_seq:
                 self.counters.inc("step_command_stale")
                 self._step_cmd_forwarded_seq = cmd.header.seq

@@ -85,6 +85,16 @@ BOUNDS: dict[str, dict[str, tuple[int, int]]] = {
 }
 
 
+def minimal_message(cls: type[Message]) -> Message:
+    """The smallest message of ``cls`` within its bounds: zeros at every minimum length (a
+    RobotState gets its 20 joints, vectors and quaternion, all 0). Tests and tools start here."""
+    msg = cls()
+    for name, (lo, _hi) in BOUNDS.get(cls.DESCRIPTOR.full_name, {}).items():
+        if lo:
+            getattr(msg, name).extend([0.0] * lo)
+    return msg
+
+
 def _is_sized(f: FieldDescriptor) -> bool:
     repeated = f.is_repeated if hasattr(f, "is_repeated") else f.label == FieldDescriptor.LABEL_REPEATED
     return repeated or f.type in (FieldDescriptor.TYPE_STRING, FieldDescriptor.TYPE_BYTES)

@@ -148,15 +148,6 @@ def valid_message(draw: st.DrawFn, cls: type[Message], max_len: int = 8) -> Mess
     return msg
 
 
-def minimal_valid(cls: type[Message]) -> Message:
-    """The smallest message of ``cls`` within its bounds (zeros at every minimum length)."""
-    msg = cls()
-    for name, (lo, _hi) in BOUNDS.get(cls.DESCRIPTOR.full_name, {}).items():
-        if lo:
-            getattr(msg, name).extend([0.0] * lo)
-    return msg
-
-
 def double_slots(msg: Message) -> list[tuple[Message, str, int | None]]:
     """Every place a double can be poked: (owner, field, index or None), nested messages included."""
     slots: list[tuple[Message, str, int | None]] = []

@@ -12,12 +12,13 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from shared import msgs, topics
+from shared.msgs.bounds import minimal_message
 from shared.topics import Topic
 from shared.transport import Bus, encoding_for
 from tests.conftest import wait_for, wait_matched
 from tests.fuzz.harness import FakeSample, Feeder, isolated_session
 from tests.fuzz.run import fuzz_type
-from tests.fuzz.strategies import TOPICS, Case, Input, fuzz_case, minimal_valid
+from tests.fuzz.strategies import TOPICS, Case, Input, fuzz_case
 
 CI_PER_TYPE = 300
 ZENOH_CASES_PER_TYPE = 30
@@ -88,7 +89,7 @@ def test_fuzz_through_a_real_zenoh_session(router_endpoint: str, namespace: str)
                 for inp in case.inputs:
                     pubs[t.schema].put(inp.payload, encoding=encoding_for(inp.schema))
                     sent += 1
-            sentinel = minimal_valid(t.msg_type)
+            sentinel = minimal_message(t.msg_type)
             sentinel.header.seq, sentinel.header.source = 1, "sentinel"
             pubs[t.schema].put(sentinel.SerializeToString(), encoding=encoding_for(t.schema))
         wait_for(lambda: sum(s.received for s in subs.values()) >= sent + len(TOPICS), 10, poll_s=0.02)

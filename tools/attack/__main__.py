@@ -22,6 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from shared import msgs, topics
+from shared.msgs.bounds import minimal_message
 from shared.transport import Bus, encoding_for
 from tools.demo import episode
 from tools.demo.episode import EpisodeSpec, free_port, run_episode
@@ -30,12 +31,9 @@ U64 = 2**64 - 1
 
 
 def _state(tick: int = 0, seq: int = 0, source: str = "sim") -> msgs.RobotState:
-    m = msgs.RobotState(tick=tick)
-    for f, n in (("joint_position_rad", 20), ("joint_velocity_radps", 20), ("gt_base_position_m", 3),
-                 ("gt_base_linvel_world_mps", 3), ("gt_base_angvel_body_radps", 3),
-                 ("left_foot_force_n", 3), ("right_foot_force_n", 3)):  # fmt: skip
-        getattr(m, f).extend([0.0] * n)
-    m.gt_base_quat_wxyz.extend([1.0, 0.0, 0.0, 0.0])
+    m = minimal_message(msgs.RobotState)  # the right shape: only the ordering is hostile
+    m.tick = tick
+    m.gt_base_quat_wxyz[0] = 1.0
     m.gt_base_position_m[2] = 1.0
     m.header.seq, m.header.source = seq, source
     return m

@@ -361,7 +361,7 @@ END_REASONS = ("goal", "fall", "collision", "time_limit", "wall_timeout", "inter
 def end_reason(result: EpisodeResult, cut: str) -> str:
     """Why an episode ended: what cut it (``cut``: the loop's own reason) unless the robot's
     outcome says more (a fall ends an episode at once; a collision marks one that ran out)."""
-    if result.error and cut not in ("interrupted",):
+    if result.error and cut != "interrupted":
         return "error"
     if cut in ("interrupted", "wall_timeout"):
         return cut
