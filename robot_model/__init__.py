@@ -71,6 +71,9 @@ FOOT_FRAMES: tuple[str, str] = (LEFT_SOLE_FRAME, RIGHT_SOLE_FRAME)
 #: Foot collision geoms (the only geoms allowed to touch the floor while the robot is up).
 FOOT_GEOMS: tuple[str, str] = ("left_foot", "right_foot")
 FLOOR_GEOM: str = "floor"
+#: Geoms whose name starts with this are ground too (terrain added by robot_model.terrain): the feet
+#: stand on them and any other robot geom touching them is a fall, as on the floor.
+GROUND_GEOM_PREFIX: str = "ground_"
 IMU_SITE: str = "imu"
 BASE_BODY: str = "pelvis"
 STAND_KEYFRAME: str = "stand"

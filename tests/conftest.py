@@ -73,6 +73,20 @@ def robot_state(**fields: object) -> msgs.RobotState:
     return m
 
 
+def hold_stand_pd(model, data, seconds: float = 0.5) -> None:
+    """Hold the stand pose by a stiff joint PD for ``seconds`` of physics (docs/ROBOT.md
+    "Standing": 800-1400 Nm/rad holds a stand for a while): a robot at rest for contact checks."""
+    import mujoco
+    import numpy as np
+
+    import robot_model as rm
+
+    q_des = np.asarray(rm.STAND_JOINT_Q)
+    for _ in range(int(seconds / model.opt.timestep)):
+        data.ctrl[:] = 1200.0 * (q_des - data.qpos[7:]) - 40.0 * data.qvel[6:]
+        mujoco.mj_step(model, data)
+
+
 def wait_for(pred: Callable[[], object], timeout: float = 5.0, poll_s: float = 0.01) -> bool:
     """Poll ``pred`` until it is truthy or ``timeout`` passed; its last value decides."""
     end = time.monotonic() + timeout

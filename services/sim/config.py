@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from robot_model.hardware import CommandDelay, HardwareConfig
 from shared.config import ANY, NON_NEGATIVE, POSITIVE, Range, load_dataclass
 from shared.lowlevel import LinkConfig
 
@@ -141,10 +142,14 @@ class SimConfig:
     render: RenderConfig = dataclasses.field(default_factory=RenderConfig)
     #: state/robot out and cmd/joint in over the low-level link (shared/lowlevel.py) instead of Zenoh
     link: LinkConfig = dataclasses.field(default_factory=LinkConfig)
+    #: friction, torque-speed limit, command latency, sensor noise (robot_model/hardware.py; all on)
+    hardware: HardwareConfig = dataclasses.field(default_factory=HardwareConfig)
 
     def validate(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.hardware.latency_ms > 0:  # whole control ticks only (raises naming hardware.latency_ms)
+            CommandDelay.ticks_for(self.hardware.latency_ms, 1.0 / self.physics.control_rate_hz)
 
 
 def load_sim_config(path: str | Path = CONFIG_PATH, overrides: dict | None = None) -> SimConfig:

@@ -14,6 +14,13 @@ Torque in force for a tick:
   flagged ``damping_active`` in the state, like a real robot's fallback mode.
 Invalid commands (wrong length, NaN/inf) are counted and never applied.
 
+Hardware model (``config.hardware``, robot_model/hardware.py, docs/ROBOT.md "Hardware model in
+the sim"): joint dry friction is set on the model at build; the torque in force then passes the
+command latency and the torque-speed (back-EMF) envelope before it reaches ``ctrl``
+(``tau_applied`` is what the motors deliver; ticks the envelope cut one are counted); the joint
+and IMU fields of the state carry seeded noise, drawn once per tick, while the ``gt_*`` fields
+stay exact.
+
 State timing: positions/velocities are those after the tick. Sensor values (IMU quaternion, gyro,
 accelerometer), the free joint's angular acceleration and the foot contact forces come from
 MuJoCo's forward pass at the start of the last substep (MuJoCo computes accelerations and
@@ -32,6 +39,7 @@ import numpy as np
 
 import robot_model as rm
 from robot_model.contacts import ContactReader
+from robot_model.hardware import HardwareModel, apply_to_model
 from services.sim.config import RobotConfig, SimConfig
 from services.sim.crowd import Crowd, SocialForceCrowd
 from services.sim.crowd_replay import ReplayCrowd
@@ -103,6 +111,7 @@ class SimCore:
         )
         self.crowd = crowd if crowd is not None else make_crowd(cfg, self.scenario)
         self.model = build_model(self.crowd.radius, cfg.crowd.pedestrians_collide, self.scenario.robot.goal_m)
+        apply_to_model(self.model, cfg.hardware)
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
         self.nu = rm.NUM_JOINTS
@@ -146,6 +155,23 @@ class SimCore:
         self._imu_quat = sd[self._sensor_slice("imu_quat")]
         self._imu_gyro = sd[self._sensor_slice("imu_gyro")]
         self._imu_acc = sd[self._sensor_slice("imu_acc")]
+        # What the state message reports for the joints and the IMU: the MjData views themselves,
+        # or the noise model's buffers (refreshed once per tick in step_physics, so a resent
+        # state repeats its noise).
+        self.hardware = HardwareModel(cfg.hardware, self.control_dt_s, self.nu)
+        # Bound methods or None: the tick calls the parts directly (no dispatch through HardwareModel).
+        hw = self.hardware
+        self._delay = hw.delay.apply if hw.delay is not None else None
+        self._emf_limit = hw.actuator.limit if hw.actuator is not None else None
+        noise = self.hardware.noise
+        self._noise = noise
+        if noise is None:
+            self._q_meas, self._dq_meas = self._q_joint, self._dq_joint
+            self._quat_meas, self._gyro_meas, self._acc_meas = self._imu_quat, self._imu_gyro, self._imu_acc
+        else:
+            self._q_meas, self._dq_meas = noise.q, noise.dq
+            self._quat_meas, self._gyro_meas, self._acc_meas = noise.quat, noise.gyro, noise.acc
+        self._noise_in = (self._q_joint, self._dq_joint, self._imu_quat, self._imu_gyro, self._imu_acc)
         # Contact force on each foot body, world frame: cfrc_ext's force part (computed by
         # mj_rnePostConstraint, which the accelerometer already requires).
         foot_bodies = [m.geom_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)] for g in rm.FOOT_GEOMS]
@@ -199,6 +225,7 @@ class SimCore:
         self.clamped_values = 0
         self.missed_commands = 0
         self.damping_ticks = 0
+        self.emf_limited_ticks = 0
         self.fallen = False
         self.goal_reached = False
         self.scenario_ended = False
@@ -210,6 +237,8 @@ class SimCore:
         self.crowd_time_s = 0.0  # sim time the crowd slots describe (CrowdState is stamped with it)
         self._write_crowd()
         mujoco.mj_forward(m, d)  # sensors and contact forces of the initial state
+        self.hardware.reset()
+        self._measure()
 
     @property
     def time_s(self) -> float:
@@ -272,11 +301,22 @@ class SimCore:
             self.damping_ticks += 1
         else:
             tau[:] = self._cmd
+        if self._delay is not None:
+            self._delay(tau)
+        if self._emf_limit is not None and self._emf_limit(tau, self._dq_joint):
+            self.emf_limited_ticks += 1
         self._ctrl[:] = tau
         if self._pushes:
             self._apply_pushes()
         mujoco.mj_step(self.model, self.data, self.substeps)  # one Python -> C call for all substeps
         self.tick += 1
+        if self._noise is not None:
+            self._noise.apply(*self._noise_in)  # the measurements of this tick (see _measure)
+
+    def _measure(self) -> None:
+        """Noisy joint/IMU measurements of the current MjData (no-op with noise off)."""
+        if self._noise is not None:
+            self._noise.apply(*self._noise_in)
 
     def update_world(self) -> None:
         """The rest of a tick, at their own rates: crowd (mocap for the next physics step), checks."""
@@ -289,6 +329,8 @@ class SimCore:
         if tick % self._fall_every == self._fall_phase:
             self._check_feet()
             self._check_fall_and_goal()
+        if self._noise is not None:
+            self._noise.refill_if_due()  # here, after the publish, rather than inside the next tick
 
     def _set_damping(self, on: bool) -> None:
         self.damping_active = on
@@ -379,13 +421,13 @@ class SimCore:
         """Write the current state into a (reused) RobotState; the header is the publisher's."""
         # .tolist() then slice assignment: 4 us for all fields vs 12 us assigning ndarrays (upb
         # converts element by element); the temporary lists die at once, so no GC pressure.
-        msg.joint_position_rad[:] = self._q_joint.tolist()
-        msg.joint_velocity_radps[:] = self._dq_joint.tolist()
+        msg.joint_position_rad[:] = self._q_meas.tolist()
+        msg.joint_velocity_radps[:] = self._dq_meas.tolist()
         msg.joint_torque_nm[:] = self.tau_applied.tolist()
-        msg.imu_quat_wxyz[:] = self._imu_quat.tolist()
-        msg.imu_gyro_radps[:] = self._imu_gyro.tolist()
+        msg.imu_quat_wxyz[:] = self._quat_meas.tolist()
+        msg.imu_gyro_radps[:] = self._gyro_meas.tolist()
         msg.imu_angular_accel_radps2[:] = self._base_angacc.tolist()
-        msg.imu_linear_accel_mps2[:] = self._imu_acc.tolist()
+        msg.imu_linear_accel_mps2[:] = self._acc_meas.tolist()
         msg.gt_base_position_m[:] = self._base_pos.tolist()
         msg.gt_base_quat_wxyz[:] = self._base_quat.tolist()
         msg.gt_base_linvel_world_mps[:] = self._base_linvel.tolist()

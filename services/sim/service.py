@@ -268,6 +268,7 @@ class SimService(Service):
             "clamped_values": c.clamped_values,
             "missed_commands": c.missed_commands,
             "damping_ticks": c.damping_ticks,
+            "emf_limited_ticks": c.emf_limited_ticks,  # torque-speed envelope cut a torque (hardware model)
             "damping_active": int(c.damping_active),
             "stale_commands": self.stale_commands,
             "late_commands": self.late_commands,

@@ -30,6 +30,30 @@ def _limits() -> LocomotionLimits:
 _END_HEIGHT = Range(ge=-0.05, le=0.05)
 
 
+TOUCHDOWN_MODES = ("force", "kinematic")
+
+
+@dataclass(frozen=True)
+class TouchdownConfig:
+    """How the gait decides the swing foot has landed (gait.py ``touchdown``; docs/WALKING.md sec. 7).
+
+    ``"force"``: the swing sole's normal force exceeds GaitConfig.touchdown_force_n. ``"kinematic"``:
+    no force sensing; the swing sole stalls, i.e. descends slower than its reference by more than
+    ``stall_velocity_mps`` for ``confirm_ticks`` ticks in a row while less than ``max_height_m``
+    above the stance sole. Either way the step ends at s >= 1, and never before min_switch_phase.
+    """
+
+    RANGES = {"stall_velocity_mps": POSITIVE, "max_height_m": POSITIVE, "confirm_ticks": Range(ge=1)}
+    mode: str = "kinematic"
+    #: in free swing the sole lags its vertical reference by up to 0.2 m/s (QP law; 0.24 with the
+    #: sim's sensor noise; passivity 0.06); a sole that meets the ground while the reference still
+    #: descends at 0.3-0.6 m/s stops within 1-2 ms
+    stall_velocity_mps: float = 0.25
+    #: above the stance sole: the apex of the swing (0.08 m) never counts; a step up to this does
+    max_height_m: float = 0.06
+    confirm_ticks: int = 2
+
+
 @dataclass(frozen=True)
 class GaitConfig:
     RANGES = {
@@ -57,6 +81,8 @@ class GaitConfig:
     #: touchdown rule (docs/WALKING.md sec. 4): switch when s >= min_switch_phase and swing Fz > threshold, or at s >= 1
     min_switch_phase: float = 0.5
     touchdown_force_n: float = 40.0
+    #: force or kinematic touchdown detection (TouchdownConfig)
+    touchdown: TouchdownConfig = field(default_factory=TouchdownConfig)
     #: torque blend after each contact switch (docs/WALKING.md sec. 5 pitfall 2: 20-50 ms); 0 = instant
     torque_blend_s: float = 0.02
     #: no command for this long -> stop walking and stand on both feet (task: ~2 s)
@@ -88,6 +114,11 @@ class AlipConfig:
         "turn_full_below_mps": NON_NEGATIVE,
         "turn_max_speed_mps": POSITIVE,
         "turn_ratio_at_max_speed": Range(gt=0, le=1),
+        "max_speed_change_mps": POSITIVE,
+        "fast_speed_change_mps": POSITIVE,
+        "fast_from_mps": NON_NEGATIVE,
+        "max_speed_drop_mps": POSITIVE,
+        "height_change_mps": POSITIVE,
     }
     #: H, the CoM height the laws hold (stand keyframe: 0.913 m): shared/limits.toml
     #: lip_com_height_m, the MPC's LIP height, so the step planner predicts these dynamics
@@ -109,6 +140,20 @@ class AlipConfig:
     turn_full_below_mps: float = 0.5
     turn_max_speed_mps: float = 1.0
     turn_ratio_at_max_speed: float = 0.33
+    #: Step-to-step change of the commanded speed magnitude. The live MPC has asked for
+    #: 0.29 -> 0.76 -> 0.29 m/s on consecutive steps while turning 15 deg each way; the soak's
+    #: falls came out of such sequences. Speeding up: at most ``max_speed_change_mps`` per step up
+    #: to ``fast_from_mps``, ``fast_speed_change_mps`` above it (at 1.4 m/s the sagittal margin is
+    #: thin: a 0.05 m/s-per-step ramp holds 1.4 m/s, 0.1 per step from a stand overshoots to
+    #: 1.9 m/s and trips; robot_model/STATUS.md "Speed envelope"). Slowing down: at most
+    #: ``max_speed_drop_mps`` per step, so braking stays quick. A missing command still means "in
+    #: place" at once: that is the safe reaction, and it holds from 1.4 m/s.
+    max_speed_change_mps: float = 0.2
+    fast_speed_change_mps: float = 0.05
+    fast_from_mps: float = 1.0
+    max_speed_drop_mps: float = 0.4
+    #: the CoM height target moves to com_height_m at this rate from wherever the CoM starts
+    height_change_mps: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -124,10 +169,27 @@ class SpeedLoopConfig:
 
 @dataclass(frozen=True)
 class SwingConfig:
-    RANGES = {"clearance_m": NON_NEGATIVE, "end_height_m": _END_HEIGHT, "xy_blend_end_phase": Range(gt=0, le=1)}
+    RANGES = {
+        "clearance_m": NON_NEGATIVE,
+        "end_height_m": _END_HEIGHT,
+        "xy_blend_end_phase": Range(gt=0, le=1),
+        "ground_estimate_phase": FRACTION,
+        "slope_filter": Range(gt=0, le=1),
+        "slope_deadband_rad": NON_NEGATIVE,
+        "max_ground_step_m": NON_NEGATIVE,
+    }
     clearance_m: float = 0.08
     end_height_m: float = -0.002  # aim 2 mm below the ground so steps last the full T (sec. 4)
     xy_blend_end_phase: float = 0.9  # horizontal blend finishes at s = 0.9 (sec. 4)
+    #: Terrain-relative swing: the swing foot aims at the ground height the slope under the stance
+    #: sole predicts at the target (controller._latch_ground_slope), read at this phase of each
+    #: step (the sole has settled), averaged with this weight per step, ignored below the deadband
+    #: (1.5 deg: a sole rocking on flat ground), and at most max_ground_step_m above or below the
+    #: stance sole. Steps (not slopes) are not predicted: the touchdown rule meets them.
+    ground_estimate_phase: float = 0.3
+    slope_filter: float = 0.5
+    slope_deadband_rad: float = 0.026
+    max_ground_step_m: float = 0.08
 
 
 @dataclass(frozen=True)
@@ -256,7 +318,91 @@ class PassivityConfig:
     moment_weight: float = 10.0
 
 
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Base state from IMU + encoders + leg kinematics (estimator.py, docs/WALKING.md sec. 7):
+    what the controller reads instead of the simulator's ground truth when ``enabled``."""
+
+    RANGES = {
+        "imu_delay_s": NON_NEGATIVE,
+        "orientation_gain": Range(gt=0, le=1),  # 0 would never look at the IMU's orientation
+        "accel_noise_mps2": POSITIVE,
+        "kinematic_noise_mps": POSITIVE,
+        "settle_noise_scale": Range(ge=1),
+        "settle_velocity_mps": POSITIVE,
+        "settle_ticks": Range(ge=1),
+        "settle_smoothing": Range(gt=0, le=1),
+        "settle_max_s": POSITIVE,
+        "outlier_velocity_mps": POSITIVE,
+        "handover_s": NON_NEGATIVE,
+        "position_gain": FRACTION,
+        "reinit_after_s": POSITIVE,
+        "max_bad_imu_ticks": Range(ge=0),
+        "ground_z_m": ANY,
+        "ground_snap_m": NON_NEGATIVE,  # 0 = off
+        "start_settle_s": NON_NEGATIVE,
+    }
+    enabled: bool = True
+    #: the IMU sample describes the state this long ago (the sim's sensors: one 1 ms physics step);
+    #: the orientation is carried forward over it with the gyro
+    imu_delay_s: float = 0.001
+    #: per tick, how far the gyro-propagated orientation moves towards the IMU's (1 = the IMU's as is)
+    orientation_gain: float = 0.02
+    #: Kalman filter on the base velocity, one per world axis: accelerometer error (per 1 ms sample)
+    #: and leg-kinematics velocity error (per tick, a settled stance sole)
+    accel_noise_mps2: float = 0.3
+    kinematic_noise_mps: float = 0.1
+    #: a sole that just landed bounces and slides for ~30 ms: its velocity counts this much less
+    #: (variance x) until it is settled, i.e. its smoothed disagreement with the prediction stays
+    #: below settle_velocity_mps for settle_ticks ticks; only settled soles anchor the position
+    settle_noise_scale: float = 100.0
+    settle_velocity_mps: float = 0.05
+    settle_ticks: int = 5
+    settle_smoothing: float = 0.3
+    #: ... or at the latest this long after landing (the disagreement may be the filter's own error)
+    settle_max_s: float = 0.06
+    #: a settled sole whose velocity disagrees by more than this is slipping or in the air: ignored
+    outlier_velocity_mps: float = 0.5
+    #: the old stance sole keeps anchoring this long after a switch (it is still loaded ~10 ms)
+    handover_s: float = 0.01
+    #: per tick, how far the velocity-integrated position moves towards leg odometry (1 = odometry only)
+    position_gain: float = 0.05
+    #: no leg measurement accepted for this long: restart the velocity from the kinematics (counted)
+    reinit_after_s: float = 0.2
+    #: consecutive bad IMU samples (non-finite, not a unit quaternion) before ``healthy`` is False
+    max_bad_imu_ticks: int = 20
+    #: sole height at start (the robot starts standing on the ground at this height)
+    ground_z_m: float = 0.0
+    #: a sole that settles within this height of the last foothold's level is put on that level.
+    #: Leg odometry alone lowers the estimate ~0.25 mm a step on the sim's soft contact (a sole
+    #: sinks deeper just after landing than it does when it lifts), 4 cm in a 1-minute walk, and the
+    #: controller holds the CoM height in world z; a larger difference is a step and the new level
+    ground_snap_m: float = 0.005
+    #: standing after a (re)start, the soles' latched positions follow the base this long, while
+    #: the orientation (orientation_gain: a 50 ms time constant) averages the IMU's noise out
+    start_settle_s: float = 0.3
+
+
 CONTROLLERS = ("passivity", "qp")
+
+
+@dataclass(frozen=True)
+class JointLimitConfig:
+    """The controller's actuator limits beyond the stall torque (joint_limits.py)."""
+
+    RANGES = {
+        "motor_corner_fraction": Range(ge=0.0, lt=1.0),
+        "braking_from_fraction": POSITIVE,
+        "braking_gain_nms_per_radps": NON_NEGATIVE,
+    }
+    enabled: bool = True
+    #: clip commands to the motors' torque-speed envelope (the datasheet curve the sim's hardware
+    #: model applies: full torque to the corner speed, then linear to zero at the no-load speed)
+    torque_speed: bool = True
+    motor_corner_fraction: float = 0.5
+    #: brake a joint turning faster than this fraction of its no-load speed, with this gain
+    braking_from_fraction: float = 0.9
+    braking_gain_nms_per_radps: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -276,10 +422,16 @@ class WalkingConfig:
     swing: SwingConfig = field(default_factory=SwingConfig)
     qp: QpConfig = field(default_factory=QpConfig)
     passivity: PassivityConfig = field(default_factory=PassivityConfig)
+    #: base state estimation from IMU and leg kinematics instead of ground truth (estimator.py)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    joint_limits: JointLimitConfig = field(default_factory=JointLimitConfig)
 
     def validate(self) -> None:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"walking.controller: expected one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
+        mode = self.gait.touchdown.mode
+        if mode not in TOUCHDOWN_MODES:
+            raise ValueError(f"walking.gait.touchdown.mode: expected one of {', '.join(TOUCHDOWN_MODES)}, got {mode!r}")
         a = self.alip
         if not a.turn_full_below_mps < a.turn_max_speed_mps:
             raise ValueError(

@@ -22,7 +22,8 @@ Commands: ``set_step_command(v, dtheta)`` applies to the next step that starts (
 once); the half step that starts a walk from a stand is always in place. A step that starts with
 no new command walks in place; after ``stand_timeout_s`` without a command the robot stops at the
 next touchdown and stands on both feet (double support).
-Only actuator torques within limits leave this class.
+Only actuator torques within limits leave this class: the stall limits, and the motors' torque-speed
+envelope with braking past the rated speeds (joint_limits.py).
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ import robot_model as rm
 from services.wbc.alip import AlipPlanner, StepSpeedIntegrator
 from services.wbc.config import WalkingConfig
 from services.wbc.dynamics import RobotDynamics, yaw_of
+from services.wbc.estimator import BaseStateEstimator
 from services.wbc.gait import LEFT, RIGHT, GaitMode, GaitScheduler
+from services.wbc.joint_limits import JointSpeedGuard
 from services.wbc.passivity import PassivityWBC
 from services.wbc.swing import SwingTrajectory
 from services.wbc.targets import TaskTargets
@@ -76,6 +79,7 @@ class GaitStatus:
     step_retimes: int = 0  # ticks on which the step time was adapted (lateral clamps, pushes)
     law_fallbacks: int = 0  # ticks the QP re-solved because the passivity law saturated (config)
     turn_clamps: int = 0  # step commands cut by the turn envelope (AlipConfig.turn_*)
+    speed_clamps: int = 0  # step commands whose speed change was cut (AlipConfig.max_speed_change_mps)
 
 
 class WalkingController:
@@ -98,8 +102,22 @@ class WalkingController:
         self._fallback_at = n_fb
         self.fallback_ticks = 0
         self.turn_clamps = 0  # step commands whose heading change the turn envelope cut
+        self.speed_clamps = 0  # step commands whose speed change AlipConfig.max_speed_change_mps cut
         self._applied_law: QpLaw | PassivityWBC = self.law
+        self.joint_guard = JointSpeedGuard(cfg.joint_limits)
+        #: the base state from the IMU and the encoders (step_sensors; estimator.py)
+        self.estimator = BaseStateEstimator(cfg.estimator, self.dyn)
+        self._no_forces = np.zeros(2)
         self.alip = AlipPlanner(cfg.alip, self.dyn.mass, cfg.gait.step_time_s, cfg.gait.step_width_m)
+        # periodic LIP orbit: v(tau) = v_avg * (lT/2) / sinh(lT/2) * cosh(l (tau - T/2))
+        self._step_time = cfg.gait.step_time_s
+        self._ground_grad = np.zeros(2)  # estimated ground slope dz/dx, dz/dy (world)
+        self._height_rate = cfg.alip.height_change_mps
+        self._ground_latched = False
+        self._slope_deadband = math.tan(cfg.swing.slope_deadband_rad)
+        self._lam = math.sqrt(cfg.alip.gravity_mps2 / cfg.alip.com_height_m)
+        half = 0.5 * self._lam * self._step_time
+        self._orbit_speed_scale = half / math.sinh(half)
         nj = rm.NUM_JOINTS
         self.q_nominal = np.asarray(rm.STAND_JOINT_Q, dtype=float)
         self.q = np.zeros(self.dyn.model.nq)
@@ -128,11 +146,16 @@ class WalkingController:
         self.torques[:] = 0.0
         self._tau_at_switch[:] = 0.0
         self._t_step_start = 0.0
+        self._ground_grad[:] = 0.0
+        self._ground_latched = False
         self._heading_frame = 0.0
         self._swing_yaw_target = 0.0
         self.heading_des = 0.0
         self._v_cmd_step = 0.0  # command applied to the current step
         self._v_cmd_prev_step = 0.0  # ... and to the step before it (the speed loop's reference)
+        self._v_walked = 0.0  # average speed of the last completed step (0 from a stand)
+        self._height_ref = cfg.alip.com_height_m  # CoM height target above the feet (set on the first tick)
+        self._t_height = 0.0
         self._pending: tuple[float, float] | None = None
         self._stand_at: float | None = None  # request_stand: stand at the first touchdown after this time
         self._t_last_command = -math.inf
@@ -147,6 +170,18 @@ class WalkingController:
         full, vmax = a.turn_full_below_mps, a.turn_max_speed_mps
         x = min(max((abs(v_sagittal_mps) - full) / max(vmax - full, 1e-9), 0.0), 1.0)
         return a.max_heading_change_rad * (1.0 - x * (1.0 - a.turn_ratio_at_max_speed))
+
+    def limit_speed_change(self, v_from_mps: float, v_to_mps: float) -> float:
+        """The speed commanded for the next step after the step-to-step limits (AlipConfig)."""
+        a = self.config.alip
+        up = abs(v_to_mps) > abs(v_from_mps) and v_to_mps * v_from_mps >= 0.0
+        if not up:
+            return min(max(v_to_mps, v_from_mps - a.max_speed_drop_mps), v_from_mps + a.max_speed_drop_mps)
+        dv = a.max_speed_change_mps
+        if abs(v_to_mps) > a.fast_from_mps:
+            # the part of the change below fast_from may still go at the full rate
+            dv = max(a.fast_speed_change_mps, min(dv, a.fast_from_mps - abs(v_from_mps)))
+        return min(max(v_to_mps, v_from_mps - dv), v_from_mps + dv)
 
     def set_step_command(self, v_sagittal_mps: float, heading_change_rad: float) -> None:
         """One command per step (0.4 s): sagittal speed and heading change for the next step.
@@ -195,6 +230,15 @@ class WalkingController:
             self.heading_des = 0.5 * (yaw_of(dyn.foot_rot[LEFT]) + yaw_of(dyn.foot_rot[RIGHT]))
             gait.stop(t)
             gait.last_switch_t = -math.inf  # nothing to blend from on the first tick
+            # the height target starts where the CoM is and moves to H at a bounded rate: a step
+            # change (the stand keyframe's 0.913 m to H = 0.85 m) asks for more than gravity's
+            # downward acceleration on the first ticks, i.e. soles that pull on the ground
+            self._height_ref = float(dyn.com[2] - 0.5 * (dyn.foot_pos[LEFT, 2] + dyn.foot_pos[RIGHT, 2]))
+        h_goal = self.config.alip.com_height_m
+        if self._height_ref != h_goal:
+            dh = self._height_rate * max(t - self._t_height, 0.0)
+            self._height_ref = min(max(h_goal, self._height_ref - dh), self._height_ref + dh)
+        self._t_height = t
 
         # ---- mode and step transitions ----
         if gait.mode == GaitMode.STAND:
@@ -202,7 +246,7 @@ class WalkingController:
                 self._start_walking(t)
         else:
             gait.update_phase(t)
-            if gait.touchdown(foot_forces):
+            if gait.touchdown(foot_forces, dyn, self.swing):
                 self._on_touchdown(t)
         if gait.mode == GaitMode.WALK:
             gait.update_phase(t)
@@ -229,8 +273,40 @@ class WalkingController:
             self.torques += (1.0 - beta) * self._tau_at_switch
         else:
             self.torques[:] = tau
+        self.joint_guard.apply(self.torques, dq_joint)
         self._update_status()
         return self.torques
+
+    def step_sensors(
+        self,
+        t: float,
+        q_joint: np.ndarray,
+        dq_joint: np.ndarray,
+        imu_quat_wxyz: np.ndarray,
+        imu_gyro_radps: np.ndarray,
+        imu_acc_mps2: np.ndarray,
+        foot_forces: np.ndarray | None = None,
+        start_xy: tuple[float, float] | np.ndarray = (0.0, 0.0),
+    ) -> np.ndarray:
+        """``step()`` from the robot's own sensors: the base state is estimated (``self.estimator``,
+        estimator.py, docs/WALKING.md sec. 7) from the IMU, the encoders and the gait's stance.
+
+        ``foot_forces`` is read by the "force" touchdown mode only (None: no force sensing).
+        ``start_xy``: where the estimate puts the base when the controller (re)starts standing (a
+        localisation's fix; leg odometry only knows where it started); ignored otherwise.
+        """
+        if not self._configured:
+            raise RuntimeError("WalkingController.configure() must be called before step_sensors()")
+        est = self.estimator
+        if not self._started:  # a (re)start: the gait starts standing, and so does the estimate
+            est.reset(start_xy)
+        gait = self.gait
+        stance = gait.stance if gait.mode == GaitMode.WALK else -1
+        est.update(t, q_joint, dq_joint, imu_quat_wxyz, imu_gyro_radps, imu_acc_mps2, stance)
+        forces = self._no_forces if foot_forces is None else foot_forces
+        return self.step(
+            t, q_joint, dq_joint, est.base_pos, est.base_quat_wxyz, est.base_linvel_world, est.base_angvel_body, forces
+        )
 
     # ------------------------------------------------------------------ transitions
     def _start_walking(self, t: float) -> None:
@@ -241,6 +317,7 @@ class WalkingController:
         d_right = np.linalg.norm(dyn.com[:2] - dyn.foot_pos[RIGHT, :2])
         first = LEFT if d_left < d_right - 1e-3 else RIGHT
         self.gait.start_walking(t, first)
+        self._v_walked = 0.0
         self.speed_loop.reset()
         # the half step out of the stand is a start-up step in place; the command that started
         # the walk stays pending for the first full step
@@ -267,6 +344,7 @@ class WalkingController:
         rec.duration_s = duration
         rec.commanded_speed_mps = self._v_cmd_step
         rec.measured_speed_mps = measured
+        self._v_walked = measured
         rec.speed_correction_mps = correction
         rec.heading_rad = self._heading_frame
         self._tau_at_switch[:] = self.torques
@@ -288,7 +366,14 @@ class WalkingController:
         if consume_command and self._pending is not None and self._stand_at is None:
             v_cmd, dtheta = self._pending
             self._pending = None
-            lim = self.turn_limit(v_cmd)
+            limited = self.limit_speed_change(self._v_cmd_step, v_cmd)
+            if limited != v_cmd:
+                v_cmd = limited
+                self.speed_clamps += 1
+            # the turn envelope at the speed the robot has, not only the one it is asked for: a
+            # command to slow down arrives a step before the body has slowed. The speed it has is
+            # the last step's average (the CoM's speed at touchdown is ~1.15x that, sec. 1)
+            lim = self.turn_limit(max(abs(v_cmd), abs(self._v_walked)))
             if abs(dtheta) > lim:
                 self.turn_clamps += 1
             self.heading_des += max(-lim, min(lim, dtheta))
@@ -309,6 +394,7 @@ class WalkingController:
         err = math.remainder(self.heading_des - self._heading_frame, 2.0 * math.pi)
         self._swing_yaw_target = self._heading_frame + max(-lim, min(lim, err))
         self._com_at_step_start[:] = dyn.com
+        self._ground_latched = False
         self._t_step_start = t
         sw = gait.swing
         self.swing.reset(dyn.foot_pos[sw], yaw_of(dyn.foot_rot[sw]))
@@ -342,20 +428,53 @@ class WalkingController:
                 s = gait.phase
         # ---- swing foot ----
         sw_ref = self.swing
-        sw_ref.evaluate(s, self._target_xy, p_st[2], self._swing_yaw_target, gait.phase_rate)
+        if s >= self.config.swing.ground_estimate_phase and not self._ground_latched:
+            self._latch_ground_slope(stance)
+        sw_ref.evaluate(s, self._target_xy, self._ground_height_at(p_st, self._target_xy), self._swing_yaw_target,
+                        gait.phase_rate)  # fmt: skip
         # ---- CoM: LIP horizontally, height H ----
         tg.walking = True
         tg.stance, tg.swing = stance, swing
-        tg.com_height_m = H
+        # terrain-relative: H above the stance sole, not above z = 0 (on a slope or a step a world
+        # height crouches the robot uphill and straightens the stance knee into its stop downhill)
+        tg.com_height_m = p_st[2] + self._height_ref
         tg.com_lip_acc[0] = (g / H) * rel0
         tg.com_lip_acc[1] = (g / H) * rel1
         v_now = c * dyn.com_vel[0] + sn * dyn.com_vel[1]
-        fb = (g / H) * cfg.passivity.ankle_velocity_gain * (v_des - v_now)
+        # The ankle's reference is the periodic LIP orbit's speed at this moment of the step, not
+        # the step's average: over a step the CoM speed swings from 0.93 to 1.15 x the average
+        # (lam T = 1.36), and feeding back against the average spent ~20 N m of the 40 N m ankle
+        # on that swing at 1.4 m/s, which left the pelvis pitch to run away (docs/WALKING.md sec. 1).
+        tau = min(max(t - gait.step_start_t, 0.0), self._step_time)
+        v_ref = v_des * self._orbit_speed_scale * math.cosh(self._lam * (tau - 0.5 * self._step_time))
+        fb = (g / H) * cfg.passivity.ankle_velocity_gain * (v_ref - v_now)
         tg.ankle_acc[0] = c * fb
         tg.ankle_acc[1] = sn * fb
         # ---- pelvis yaw = mean of the stance yaw and the swing yaw reference ----
         yaw_st = yaw_of(dyn.foot_rot[stance])
         tg.pelvis_yaw_rad = yaw_st + 0.5 * math.remainder(sw_ref.yaw - yaw_st, 2.0 * math.pi)
+
+    def _latch_ground_slope(self, stance: int) -> None:
+        """The ground's slope, read once per step from the stance sole once it has settled flat on
+        it (no perception: a flat-footed robot feels the slope it stands on). Averaged over steps;
+        below ``SwingConfig.slope_deadband_rad`` it is flat, so a sole rocking on flat ground does
+        not tilt the next foothold."""
+        self._ground_latched = True
+        n = self.dyn.foot_rot[stance][:, 2]  # the sole's normal, world axes
+        nz = max(n[2], 0.5)
+        gx, gy = -n[0] / nz, -n[1] / nz  # dz/dx, dz/dy of the plane under the sole
+        k = self.config.swing.slope_filter
+        self._ground_grad[0] += k * (gx - self._ground_grad[0])
+        self._ground_grad[1] += k * (gy - self._ground_grad[1])
+
+    def _ground_height_at(self, p_st: np.ndarray, xy: np.ndarray) -> float:
+        """Expected ground height at ``xy``: the stance sole's height plus the estimated slope."""
+        gx, gy = self._ground_grad
+        if math.hypot(gx, gy) < self._slope_deadband:
+            return float(p_st[2])
+        dz = gx * (xy[0] - p_st[0]) + gy * (xy[1] - p_st[1])
+        lim = self.config.swing.max_ground_step_m
+        return float(p_st[2]) + min(max(dz, -lim), lim)
 
     def _adapt_step_time(
         self, t: float, xc: float, yc: float, lx: float, ly: float, stance_is_left: bool, ly_des: float, swing: int
@@ -399,7 +518,7 @@ class WalkingController:
         tg.walking = False
         tg.com_xy_m[0] = 0.5 * (dyn.foot_pos[LEFT, 0] + dyn.foot_pos[RIGHT, 0])
         tg.com_xy_m[1] = 0.5 * (dyn.foot_pos[LEFT, 1] + dyn.foot_pos[RIGHT, 1])
-        tg.com_height_m = self.config.alip.com_height_m
+        tg.com_height_m = 0.5 * (dyn.foot_pos[LEFT, 2] + dyn.foot_pos[RIGHT, 2]) + self._height_ref
         yl, yr = yaw_of(dyn.foot_rot[LEFT]), yaw_of(dyn.foot_rot[RIGHT])
         tg.pelvis_yaw_rad = yr + 0.5 * math.remainder(yl - yr, 2.0 * math.pi)
 
@@ -417,6 +536,7 @@ class WalkingController:
         st.law_fallbacks = self.fallback_ticks
         st.step_retimes = self.step_retimes
         st.turn_clamps = self.turn_clamps
+        st.speed_clamps = self.speed_clamps
 
 
 __all__ = ["WalkingController", "GaitStatus", "StepRecord", "LEFT", "RIGHT"]

@@ -1,18 +1,25 @@
 """Gait phase, stance switching and torque blending (docs/WALKING.md sec. 4 "Gait" and sec. 5 pitfall 2).
 
 A step lasts nominally T; s = (t - t_step_start) / T_step (T_step = T except the first step).
-The swing foot becomes the stance foot when s >= min_switch_phase and its floor normal force
-exceeds ``touchdown_force_n`` (impact detected), or unconditionally at s >= 1. The phase guard
-keeps a scuff early in swing from ending the step.
+The swing foot becomes the stance foot when s >= min_switch_phase and it has landed, or
+unconditionally at s >= 1. Landed: its floor normal force exceeds ``touchdown_force_n``
+(``touchdown.mode = "force"``), or, without force sensing, it has stalled while its reference still
+descends (``"kinematic"``, docs/WALKING.md sec. 7). The phase guard keeps a scuff early in swing
+from ending the step.
 """
 
 from __future__ import annotations
 
 from enum import IntEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from services.wbc.config import GaitConfig
+
+if TYPE_CHECKING:
+    from services.wbc.dynamics import RobotDynamics
+    from services.wbc.swing import SwingTrajectory
 
 LEFT, RIGHT = 0, 1
 
@@ -89,14 +96,47 @@ class GaitScheduler:
         self.step_duration_s = (t - self.step_start_t) + remaining_s
         return True
 
-    def touchdown(self, foot_forces: np.ndarray) -> bool:
-        """True when the current step should end (call after update_phase)."""
+    #: kinematic touchdown: ticks in a row the swing sole has stalled (per instance once counted)
+    stall_ticks: int = 0
+
+    def touchdown(
+        self,
+        foot_forces: np.ndarray | None,
+        dyn: RobotDynamics | None = None,
+        swing_ref: SwingTrajectory | None = None,
+    ) -> bool:
+        """True when the current step should end (call after update_phase and RobotDynamics.update).
+
+        GaitConfig.touchdown.mode ``"force"``: the swing sole's normal force (``foot_forces``)
+        exceeds touchdown_force_n. ``"kinematic"`` (no force sensing; ``dyn`` and ``swing_ref``
+        needed): the swing sole has stalled (docs/WALKING.md sec. 7): its vertical velocity is
+        above its reference's by more than stall_velocity_mps, i.e. it stopped while the reference
+        still descends, for confirm_ticks ticks, less than max_height_m above the stance sole. A
+        sole meeting a step up stops early; on flat ground and onto a step down the reference
+        reaches its end first and the step ends at s >= 1, as it does when no force rises.
+        """
         if self.mode != GaitMode.WALK:
             return False
         cfg = self.config
         if self.phase >= 1.0:
             return True
-        return self.phase >= cfg.min_switch_phase and foot_forces[self.swing] > cfg.touchdown_force_n
+        if self.phase < cfg.min_switch_phase:
+            self.stall_ticks = 0
+            return False
+        td = cfg.touchdown
+        if td.mode != "kinematic":
+            return foot_forces[self.swing] > cfg.touchdown_force_n
+        if dyn is None or swing_ref is None:
+            raise ValueError("kinematic touchdown needs the robot dynamics and the swing reference")
+        sw = self.swing
+        height = dyn.foot_pos[sw, 2] - dyn.foot_pos[self.stance, 2]
+        # this tick's sole velocity against the reference's at the previous tick (evaluated after this)
+        lag = dyn.foot_velocity_world(sw)[2] - swing_ref.vel[2]
+        if height < td.max_height_m and lag > td.stall_velocity_mps:
+            self.stall_ticks += 1
+        else:
+            self.stall_ticks = 0
+        return self.stall_ticks >= td.confirm_ticks
 
     def switch(self, t: float) -> None:
         """The swing foot has landed: it becomes the stance foot and a new step starts."""

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robot_model.terrain import Terrain
 from services.wbc.config import GaitConfig, WalkingConfig
 from services.wbc.controller import StepRecord, WalkingController
 from services.wbc.lockstep import LockstepSim, walking_tick
@@ -40,6 +41,7 @@ class Scenario:
     start_walking_s: float = 0.5  # stand this long before the first command
     pushes: tuple[Push, ...] = ()
     description: str = ""
+    terrain: Terrain | None = None  # None: the flat floor of digit.xml
 
 
 @dataclass
@@ -60,6 +62,7 @@ class ScenarioResult:
     compute_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # controller time per tick
     step_width_m: float = 0.0
     commanded: list[tuple[float, float, float]] = field(default_factory=list)  # (t, v, dtheta)
+    pushes: tuple[Push, ...] = ()  # the scenario's, so a verdict can judge the time after the last one
 
     def speed_over(self, t0: float, t1: float) -> float:
         """Average CoM speed (m/s) along the mean heading between two times."""
@@ -81,7 +84,7 @@ def run_scenario(
     stop_on_fall: bool = True,
 ) -> ScenarioResult:
     config = config or WalkingConfig()
-    sim = LockstepSim()
+    sim = LockstepSim(terrain=scenario.terrain)
     sim.substeps = max(1, round(config.control_dt_s / float(sim.model.opt.timestep)))
     ctrl = WalkingController(config)
     ctrl.configure()
@@ -171,6 +174,7 @@ def run_scenario(
         compute_s=compute[: k + 1],
         step_width_m=config.gait.step_width_m,
         commanded=commanded,
+        pushes=scenario.pushes,
     )
 
 
@@ -236,6 +240,98 @@ def pushes(direction: str, force_n: float = 150.0, n_pushes: int = 4, seed: int 
     return Scenario(f"push_{direction}", duration, constant(v_mps), pushes=tuple(out), description=f"{force_n} N")
 
 
+#: world-frame unit vectors of the push directions while walking along +x
+PUSH_DIRECTIONS: dict[str, tuple[float, float, float]] = {
+    "forward": (1.0, 0.0, 0.0),
+    "backward": (-1.0, 0.0, 0.0),
+    "left": (0.0, 1.0, 0.0),
+    "right": (0.0, -1.0, 0.0),
+}
+SAGITTAL: tuple[str, str] = ("forward", "backward")
+LATERAL: tuple[str, str] = ("left", "right")
+
+
+def ramp_to(v_mps: float, dv_per_step: float = 0.1) -> CommandSchedule:
+    """Accelerate by ``dv_per_step`` per step up to ``v_mps``, then hold it (no jump to a fast speed)."""
+
+    def schedule(i: int) -> tuple[float, float]:
+        return (min(v_mps, dv_per_step * (i + 1)), 0.0)
+
+    return schedule
+
+
+def walking_push(
+    v_mps: float,
+    direction: str,
+    force_n: float = 200.0,
+    seed: int = 0,
+    duration_s: float = 0.1,
+    settle_steps: int = 6,
+    after_s: float = 4.0,
+) -> Scenario:
+    """One push on the pelvis while walking straight at ``v_mps``; the walk goes on at that speed.
+
+    The robot ramps to the speed (0.1 m/s per step), walks ``settle_steps`` more steps, and is
+    pushed at a seeded random phase of the next step (uniform over one nominal step time). The run
+    ends ``after_s`` after the push ends, so the final-second verdict (metrics.stability_verdict)
+    looks at >= 3 s of recovery.
+    """
+    unit = PUSH_DIRECTIONS[direction]
+    rng = np.random.default_rng(seed)
+    step_s = GaitConfig().step_time_s
+    n_ramp = int(math.ceil(v_mps / 0.1 - 1e-9))
+    t_push = 0.5 + 0.5 * step_s + step_s * (n_ramp + settle_steps) + step_s * float(rng.random())
+    push = Push(round(t_push, 3), tuple(force_n * u for u in unit), duration_s)
+    return Scenario(
+        f"walkpush_{direction}_{force_n:g}N_v{v_mps:.1f}_seed{seed}",
+        push.t_s + duration_s + after_s,
+        ramp_to(v_mps),
+        pushes=(push,),
+        description=f"{force_n:g} N {direction} at {v_mps} m/s",
+    )
+
+
+def walking_push_sweep(
+    forces_n: tuple[float, ...] = (150.0, 200.0, 250.0, 300.0),
+    speeds_mps: tuple[float, ...] = (0.3, 0.8),
+    seeds: int = 5,
+    directions: tuple[str, ...] = tuple(PUSH_DIRECTIONS),
+) -> list[Scenario]:
+    """Every ``walking_push`` of a force sweep: force x speed x direction x seed 0..seeds-1, in that order."""
+    return [
+        walking_push(v, d, f, seed) for f in forces_n for v in speeds_mps for d in directions for seed in range(seeds)
+    ]
+
+
+def terrain_walk(terrain: Terrain, v_mps: float = 0.5, n_steps: int = 30) -> Scenario:
+    """Walk straight at ``v_mps`` onto ``terrain`` (its feature starts a little ahead of the robot)."""
+    return Scenario(
+        f"terrain_{terrain.name}",
+        0.5 + 0.2 + 0.4 * n_steps + 0.3,
+        constant(v_mps),
+        description=f"{terrain.name} at {v_mps} m/s",
+        terrain=terrain,
+    )
+
+
+def speed_envelope(v_max_mps: float, dv_per_step: float = 0.05, hold_steps: int = 20) -> Scenario:
+    """Ramp from standing to ``v_max_mps`` by ``dv_per_step`` per step, hold it ``hold_steps``
+    steps, ramp down to 0, then send nothing: the robot stops and stands (metrics.hold_figures)."""
+    n_ramp = int(round(v_max_mps / dv_per_step))
+
+    def schedule(i: int) -> tuple[float, float] | None:
+        if i <= n_ramp:
+            return (min(v_max_mps, dv_per_step * i), 0.0)
+        if i <= n_ramp + hold_steps:
+            return (v_max_mps, 0.0)
+        down = i - n_ramp - hold_steps
+        return (max(0.0, v_max_mps - dv_per_step * down), 0.0) if down <= n_ramp else None
+
+    # commands for 2 ramps + hold, then the 2 s command timeout, the stop step and a stand
+    duration = 0.5 + 0.2 + 0.4 * (2 * n_ramp + hold_steps + 1) + 4.0
+    return Scenario(f"speed_envelope_{v_max_mps:.2f}", duration, schedule, description=f"0 -> {v_max_mps} -> 0 m/s")
+
+
 def stop_after_commands(n_steps: int = 10, v_mps: float = 0.3) -> Scenario:
     return Scenario("stop", 0.5 + 0.4 * n_steps + 4.0, constant(v_mps, n_steps=n_steps), description="commands stop")
 
@@ -256,6 +352,14 @@ __all__ = [
     "speed_ramp",
     "pushes",
     "stop_after_commands",
+    "walking_push",
+    "walking_push_sweep",
+    "terrain_walk",
+    "speed_envelope",
+    "ramp_to",
+    "PUSH_DIRECTIONS",
+    "SAGITTAL",
+    "LATERAL",
     "config_with_width",
     "_wrap",
 ]

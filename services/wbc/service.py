@@ -36,6 +36,7 @@ import numpy as np
 import robot_model as rm
 from services.wbc.config import WbcConfig
 from services.wbc.controller import WalkingController
+from services.wbc.estimator import EstimateError
 from services.wbc.gait import GaitMode as CtrlMode
 from services.wbc.rt_guard import RtGuard
 from shared import msgs, topics
@@ -73,6 +74,8 @@ ADMITTED, REJECTED_SHAPE, REJECTED_TICK, SKIPPED_STALE = "admitted", "rejected_s
 #: that continue it (an outage of the WBC itself, or a restarted sim)
 TICK_MAX_JUMP = 2000
 TICK_EVIDENCE = 3
+#: with the estimator, its error against ground truth is sampled every this many ticks (diagnostics)
+_SCORE_EVERY = 10
 
 
 class WbcService(Service):
@@ -103,6 +106,17 @@ class WbcService(Service):
         self._linvel = np.zeros(3)
         self._angvel = np.zeros(3)
         self._fz = np.zeros(2)
+        # walking.estimator.enabled: the controller reads the IMU and the encoders (step_sensors);
+        # ground truth only scores the estimate (every _SCORE_EVERY ticks) and gives the start x, y
+        self._estimating = config.walking.estimator.enabled
+        self._force_touchdown = config.walking.gait.touchdown.mode == "force"
+        self._imu_quat = np.zeros(4)
+        self._imu_gyro = np.zeros(3)
+        self._imu_acc = np.zeros(3)
+        self._start_xy = np.zeros(2)
+        self._restarted = True  # the controller starts standing: the estimate needs a start x, y
+        self._score_tick = 0
+        self.estimate_error = EstimateError()
         self._cmd = msgs.JointCommand()
         self._cmd.torque_nm.extend([0.0] * nj)
         self._gait = msgs.GaitStatus()
@@ -171,16 +185,25 @@ class WbcService(Service):
         only: older than ``max_state_age_s``, counted; it feeds the real-time guard). Ticks going
         back consistently are a restarted sim: the gait resets."""
         nj = rm.NUM_JOINTS
-        if (
-            len(state.joint_position_rad) != nj
-            or len(state.joint_velocity_radps) != nj
-            or len(state.gt_base_position_m) != 3
-            or len(state.gt_base_quat_wxyz) != 4
-            or len(state.gt_base_linvel_world_mps) != 3
-            or len(state.gt_base_angvel_body_radps) != 3
-            or len(state.left_foot_force_n) != 3
-            or len(state.right_foot_force_n) != 3
-        ):
+        # what this configuration reads: the IMU with the estimator, ground truth without it, the
+        # sole forces for the "force" touchdown rule only
+        if self._estimating:
+            base_ok = (
+                len(state.imu_quat_wxyz) == 4
+                and len(state.imu_gyro_radps) == 3
+                and len(state.imu_linear_accel_mps2) == 3
+            )
+        else:
+            base_ok = (
+                len(state.gt_base_position_m) == 3
+                and len(state.gt_base_quat_wxyz) == 4
+                and len(state.gt_base_linvel_world_mps) == 3
+                and len(state.gt_base_angvel_body_radps) == 3
+            )
+        forces_ok = not self._force_touchdown or (
+            len(state.left_foot_force_n) == 3 and len(state.right_foot_force_n) == 3
+        )
+        if len(state.joint_position_rad) != nj or len(state.joint_velocity_radps) != nj or not (base_ok and forces_ok):
             self.counters.inc("state_bad_shape")
             return REJECTED_SHAPE
         if self._sim_came_back:  # the sim's liveliness went and came back: a new process
@@ -219,17 +242,23 @@ class WbcService(Service):
         # values here, 4 us via a list); this runs 1000 times a second
         self._q[:] = list(state.joint_position_rad)
         self._dq[:] = list(state.joint_velocity_radps)
-        self._pos[:] = list(state.gt_base_position_m)
-        self._quat[:] = list(state.gt_base_quat_wxyz)
-        self._linvel[:] = list(state.gt_base_linvel_world_mps)
-        self._angvel[:] = list(state.gt_base_angvel_body_radps)
-        self._fz[0] = state.left_foot_force_n[2]
-        self._fz[1] = state.right_foot_force_n[2]
+        if self._force_touchdown:
+            self._fz[0] = state.left_foot_force_n[2]
+            self._fz[1] = state.right_foot_force_n[2]
         step_cmd = inputs.get(topics.STEP_COMMAND)
         if step_cmd is not None:
             self._step_cmd = step_cmd  # the command in force (the receive hook set it already live)
             self._forward_step_command(step_cmd)
-        tau = self.controller.step(t_s, self._q, self._dq, self._pos, self._quat, self._linvel, self._angvel, self._fz)
+        if self._estimating:
+            tau = self._step_estimating(state, t_s)
+        else:
+            self._pos[:] = list(state.gt_base_position_m)
+            self._quat[:] = list(state.gt_base_quat_wxyz)
+            self._linvel[:] = list(state.gt_base_linvel_world_mps)
+            self._angvel[:] = list(state.gt_base_angvel_body_radps)
+            tau = self.controller.step(
+                t_s, self._q, self._dq, self._pos, self._quat, self._linvel, self._angvel, self._fz
+            )
         cmd = self._cmd
         cmd.torque_nm[:] = tau.tolist()  # 2 us; assigning the ndarray converts element by element (5 us)
         cmd.for_tick = state.tick
@@ -237,6 +266,33 @@ class WbcService(Service):
         out = Output(topics.JOINT_COMMAND, cmd, cause=state.header, plan=plan, sim_time_s=t_s)
         gait = self._gait_status(t_s, state, (time.monotonic_ns() - t0) / 1e3)
         return (out,) if gait is None else (out, gait)
+
+    def _step_estimating(self, state: msgs.RobotState, t_s: float) -> np.ndarray:
+        """The controller on the estimator (IMU + encoders); ground truth, where the message has
+        it, gives the start x, y after a (re)start and scores the estimate."""
+        self._imu_quat[:] = list(state.imu_quat_wxyz)
+        self._imu_gyro[:] = list(state.imu_gyro_radps)
+        self._imu_acc[:] = list(state.imu_linear_accel_mps2)
+        has_gt = len(state.gt_base_position_m) == 3
+        if self._restarted:
+            # a localisation's fix: leg odometry only knows where it started (0, 0 without one)
+            self._start_xy[:] = list(state.gt_base_position_m)[:2] if has_gt else (0.0, 0.0)
+            self._restarted = False
+        tau = self.controller.step_sensors(
+            t_s, self._q, self._dq, self._imu_quat, self._imu_gyro, self._imu_acc,
+            self._fz if self._force_touchdown else None, self._start_xy,
+        )  # fmt: skip
+        self._score_tick += 1
+        if self._score_tick >= _SCORE_EVERY and has_gt and len(state.gt_base_quat_wxyz) == 4:
+            self._score_tick = 0
+            est = self.controller.estimator
+            self.estimate_error.add(
+                est.base_linvel_world.tolist(),
+                list(state.gt_base_linvel_world_mps),
+                est.base_quat_wxyz.tolist(),
+                list(state.gt_base_quat_wxyz),
+            )
+        return tau
 
     def _on_sim_alive(self, _service: str, alive: bool) -> None:
         if not alive:
@@ -261,6 +317,7 @@ class WbcService(Service):
     def _on_sim_restart(self) -> None:
         # the old gait (phase, stance foot, pending command) belongs to a world that is gone
         self.controller.reset()
+        self._restarted = True
         self._step_cmd = None
         self._last_gait_t = -math.inf
         self._last_step_count = -1
@@ -322,9 +379,13 @@ class WbcService(Service):
             "law_failures": st.qp_failures,
             "law_fallbacks": st.law_fallbacks,
             "turn_clamps": st.turn_clamps,
+            "speed_clamps": st.speed_clamps,
             "steps": st.step_count,
             "saturated_joints": st.saturated_joints,
         }
+        if self._estimating:
+            out.update(self.controller.estimator.counters())
+            out.update(self.estimate_error.counters())
         if self._link is not None:
             out.update(self._link.counters_snapshot())
         if self._guard is not None:

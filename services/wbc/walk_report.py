@@ -1,11 +1,19 @@
-"""Run every walking scenario and save one PNG per scenario plus a summary table.
+"""Run the walking scenarios and save one PNG per scenario, ``summary.json`` and ``summary.md``.
 
     .venv/bin/python -m services.wbc.walk_report [--out logs/walk_report] [--width 0.25 0.4] [--only NAME ...]
-                                                 [--controller passivity qp]
+        [--controller passivity qp] [--family basic pushes_walking terrain speed] [--workers 2]
+        [--forces 150 200 250 300] [--walk-speeds 0.3 0.8] [--walk-push-seeds 5] [--vmax 0.6 0.8 ...]
+
+Families: ``basic`` (the tests/wbc suite: stand, straight, turn, ramp, standing pushes, stop),
+``pushes_walking`` (one push while walking at each speed, direction, force and seed, judged by
+metrics.stability_verdict >= 3 s later), ``terrain`` (slopes of +/-5 deg and steps of +/-3 cm at
+0.5 m/s, robot_model.terrain) and ``speed`` (ramp 0.05 m/s per step to each v_max, hold 20 steps,
+ramp down, stop; the top sustained speed is the fastest hold walked without a fall).
 
 Each PNG shows the CoM velocity against the command, the heading against the desired heading,
 the footholds against their ALIP targets, and the torque-saturation percentage. ``summary.json``
-and a printed table carry the pass/fail figures of tests/wbc for each step width.
+carries every figure; ``summary.md`` the tables (survival counts per push force and direction).
+Scenarios run in worker processes (``--workers``), each in its own lockstep simulation.
 """
 
 from __future__ import annotations
@@ -14,6 +22,9 @@ import argparse
 import dataclasses
 import json
 import math
+import multiprocessing
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -22,6 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from robot_model import terrain as rm_terrain  # noqa: E402
 from services.wbc import metrics  # noqa: E402
 from services.wbc import scenarios as sc  # noqa: E402
 from services.wbc.config import CONTROLLERS, GaitConfig, WalkingConfig  # noqa: E402
@@ -48,6 +60,63 @@ def standard_scenarios(push_seeds: int = 3) -> list[tuple[sc.Scenario, dict]]:
     ]
 
 
+FAMILIES: tuple[str, ...] = ("basic", "pushes_walking", "terrain", "speed")
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What each family runs (picklable: a worker rebuilds its scenario from it)."""
+
+    push_seeds: int = 3  # basic: standing pushes, seeds 0..N-1
+    walk_push_forces: tuple[float, ...] = (200.0,)
+    walk_push_speeds: tuple[float, ...] = (0.3, 0.8)
+    walk_push_seeds: int = 5
+    terrain_speed: float = 0.5
+    terrain_steps: int = 30
+    v_max: tuple[float, ...] = (0.6, 0.8, 1.0, 1.2, 1.4, 1.6)
+
+
+def pushes_walking_scenarios(opts: ReportOptions) -> list[tuple[sc.Scenario, dict]]:
+    """One push while walking per force, speed, direction and seed (scenarios.walking_push_sweep)."""
+    runs = sc.walking_push_sweep(opts.walk_push_forces, opts.walk_push_speeds, opts.walk_push_seeds)
+    out = []
+    for scen in runs:
+        (push,) = scen.pushes
+        force = float(np.linalg.norm(push.force_world_n))
+        direction = next(d for d, u in sc.PUSH_DIRECTIONS.items() if np.dot(u, push.force_world_n) > 0.5 * force)
+        v = scen.schedule(10_000)[0]  # the held speed
+        out.append((scen, {"kind": "walkpush", "v": v, "direction": direction, "force": force}))
+    return out
+
+
+def terrain_scenarios(opts: ReportOptions) -> list[tuple[sc.Scenario, dict]]:
+    terrains = (rm_terrain.slope(5.0), rm_terrain.slope(-5.0), rm_terrain.step(0.03), rm_terrain.step(-0.03))
+    return [
+        (
+            sc.terrain_walk(t, opts.terrain_speed, opts.terrain_steps),
+            {"kind": "terrain", "v": opts.terrain_speed, "start_x": t.start_x_m, "terrain": t.name},
+        )
+        for t in terrains
+    ]
+
+
+def speed_scenarios(opts: ReportOptions) -> list[tuple[sc.Scenario, dict]]:
+    return [(sc.speed_envelope(v), {"kind": "speed_envelope", "v_max": v}) for v in opts.v_max]
+
+
+def family_scenarios(family: str, opts: ReportOptions) -> list[tuple[sc.Scenario, dict]]:
+    """(scenario, what to evaluate) of one family, in report order."""
+    if family == "basic":
+        return standard_scenarios(opts.push_seeds)
+    if family == "pushes_walking":
+        return pushes_walking_scenarios(opts)
+    if family == "terrain":
+        return terrain_scenarios(opts)
+    if family == "speed":
+        return speed_scenarios(opts)
+    raise ValueError(f"unknown family {family!r}; one of {FAMILIES}")
+
+
 def evaluate(result: sc.ScenarioResult, spec: dict) -> dict:
     out: dict = {"fallen": result.fallen, "fall_reason": result.fall_reason, "steps": len(result.steps)}
     out["saturation_pct"] = metrics.saturation_percent(result)
@@ -55,10 +124,26 @@ def evaluate(result: sc.ScenarioResult, spec: dict) -> dict:
     out["slip_median_mps"] = metrics.slip_median_mps(result)
     out["compute_median_us"] = float(np.median(result.compute_s) * 1e6)
     out["compute_p99_us"] = float(np.percentile(result.compute_s, 99) * 1e6)
+    kind = spec["kind"]
+    if result.fallen:
+        out["fall_time_s"] = result.fall_time_s
+    if kind in ("walkpush", "terrain"):
+        # the walk goes on straight at the command: judge how it walks in the final second
+        verdict = metrics.stability_verdict(result, v_cmd_mps=spec["v"], heading_rad=0.0)
+        out.update({f"final_{k}": v for k, v in verdict.figures.items()})
+        out["reasons"] = list(verdict.reasons)
+        if kind == "terrain":
+            out["terrain_speed_mps"], out["progress_m"] = metrics.speed_from_x(result, spec["start_x"])
+        out["pass"] = verdict.stable
+        return out
+    if kind == "speed_envelope":
+        hold = metrics.hold_figures(result)
+        out.update(held=hold.held, hold_speed_mps=hold.speed_mps, stood_at_end=hold.stood_at_end)
+        out["pass"] = hold.held and hold.stood_at_end
+        return out
     if result.fallen:
         out["pass"] = False
         return out
-    kind = spec["kind"]
     ok = True
     if kind in ("stand", "in_place", "push"):
         out["drift_m"] = metrics.drift_m(result)
@@ -87,6 +172,8 @@ def plot(result: sc.ScenarioResult, summary: dict, path: Path) -> None:
     title = f"{result.name}  W={result.step_width_m:.2f} m  " + (
         "FELL: " + result.fall_reason if result.fallen else "ok"
     )
+    if summary.get("reasons"):
+        title += "\n" + "; ".join(summary["reasons"])
     fig.suptitle(title)
     a = ax[0, 0]
     a.plot(result.t, result.com_vel[:, 0], label="CoM vx")
@@ -126,12 +213,153 @@ def plot(result: sc.ScenarioResult, summary: dict, path: Path) -> None:
     a.set_xlabel("t [s]")
     a.set_ylabel("saturated joints [%]")
     a.grid(True)
-    keys = [k for k in summary if k not in ("fall_reason",)]
+    keys = [k for k in summary if k not in ("fall_reason", "reasons")]
     text = "\n".join(f"{k}: {summary[k]:.3f}" if isinstance(summary[k], float) else f"{k}: {summary[k]}" for k in keys)
     a.text(0.02, 0.98, text, transform=a.transAxes, va="top", fontsize=8, family="monospace")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+@dataclass(frozen=True)
+class Job:
+    family: str
+    index: int  # into family_scenarios(family, opts)
+    controller: str
+    width_m: float
+    opts: ReportOptions
+    plot_dir: str | None  # None: no PNG
+
+
+def column_name(controller: str, width_m: float) -> str:
+    return f"{controller} W={width_m:.2f}"
+
+
+def run_job(job: Job) -> tuple[str, str, dict]:
+    """Run one scenario (in a worker process): (scenario name, column, summary)."""
+    scen, spec = family_scenarios(job.family, job.opts)[job.index]
+    cfg = dataclasses.replace(sc.config_with_width(job.width_m), controller=job.controller)
+    result = sc.run_scenario(scen, cfg)
+    summary = evaluate(result, spec)
+    summary["family"] = job.family
+    summary["spec"] = spec
+    if job.plot_dir is not None:
+        plot(result, summary, Path(job.plot_dir) / f"{scen.name}_{job.controller}_W{job.width_m:.2f}.png")
+    return scen.name, column_name(job.controller, job.width_m), summary
+
+
+def run_jobs(jobs: list[Job], workers: int) -> Iterator[tuple[str, str, dict]]:
+    """Results as they finish; ``workers`` <= 1 runs them here, in order."""
+    if workers <= 1 or len(jobs) <= 1:
+        yield from map(run_job, jobs)
+        return
+    # spawn: each worker imports the stack afresh instead of inheriting this process's state
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        yield from pool.imap_unordered(run_job, jobs)
+
+
+def _cell(summary: dict) -> str:
+    if summary.get("fallen"):
+        return f"FAIL (fell at {summary.get('fall_time_s', math.nan):.1f} s)"
+    return "PASS" if summary["pass"] else "FAIL"
+
+
+def _count(rows: list[dict]) -> str:
+    """'stable/n', and how many of the others fell (the rest stayed up but failed the verdict)."""
+    if not rows:
+        return "-"
+    n, ok, fell = len(rows), sum(r["pass"] for r in rows), sum(bool(r["fallen"]) for r in rows)
+    return f"{ok}/{n}" + (f", {fell} fell" if fell else "")
+
+
+def markdown_summary(table: dict[str, dict[str, dict]], names: list[str]) -> str:
+    """The report's tables: one section per family present, one column set per controller/width."""
+    columns = list(dict.fromkeys(c for name in names for c in table.get(name, {})))
+    by_family: dict[str, list[str]] = {}
+    for name in names:
+        for summary in table.get(name, {}).values():
+            by_family.setdefault(summary["family"], [])
+            if name not in by_family[summary["family"]]:
+                by_family[summary["family"]].append(name)
+    lines: list[str] = ["# Walking report", ""]
+    if "basic" in by_family:
+        lines += ["## basic", "", "| scenario | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+        for name in by_family["basic"]:
+            cells = []
+            for col in columns:
+                s = table[name].get(col)
+                if s is None:
+                    cells.append("-")
+                    continue
+                extra = [f"{k} {s[k]:.3f}" for k in ("speed_mps", "drift_m", "heading_error_deg") if k in s]
+                cells.append(", ".join([_cell(s), *extra]))
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    for col in columns:
+        runs = {f: [table[n][col] for n in by_family.get(f, []) if col in table[n]] for f in by_family}
+        if runs.get("pushes_walking"):
+            lines += _push_section(col, runs["pushes_walking"], names, table)
+        if runs.get("terrain"):
+            lines += _terrain_section(col, runs["terrain"])
+        if runs.get("speed"):
+            lines += _speed_section(col, runs["speed"])
+    return "\n".join(lines) + "\n"
+
+
+def _terrain_section(col: str, runs: list[dict]) -> list[str]:
+    lines = [f"## terrain ({col})", "", "| scenario | verdict | speed on terrain | past the start | why |"]
+    lines.append("|---|---|---|---|---|")
+    for s in runs:
+        why = "; ".join(s.get("reasons", [])) or "-"
+        name = f"{s['spec']['terrain']}"
+        lines.append(f"| {name} | {_cell(s)} | {s['terrain_speed_mps']:.3f} m/s | {s['progress_m']:.2f} m | {why} |")
+    return [*lines, ""]
+
+
+def _speed_section(col: str, runs: list[dict]) -> list[str]:
+    lines = [f"## speed envelope ({col})", "", "| v_max | held 20 steps | speed over the hold | stands at end |"]
+    lines.append("|---|---|---|---|")
+    holds = []
+    for s in runs:
+        v_max = s["spec"]["v_max"]
+        holds.append(metrics.HoldFigures(v_max, s["held"], s["hold_speed_mps"], s["stood_at_end"]))
+        held = "yes" if s["held"] else f"no (fell at {s.get('fall_time_s', math.nan):.1f} s)"
+        stood = "yes" if s["stood_at_end"] else "no"
+        lines.append(f"| {v_max:.2f} m/s | {held} | {s['hold_speed_mps']:.3f} m/s | {stood} |")
+    top = metrics.top_sustained_speed(holds)
+    return [*lines, "", f"Top sustained speed (20 steps held, no fall): **{top:.3f} m/s**", ""]
+
+
+def _push_section(col: str, runs: list[dict], names: list[str], table: dict[str, dict[str, dict]]) -> list[str]:
+    """Stable / total per force and speed, for each direction and for sagittal / lateral together."""
+    head = ["forward", "backward", "sagittal", "left", "right", "lateral"]
+    lines = [
+        f"## pushes while walking ({col})",
+        "",
+        "Cells: stable runs / runs, and how many fell. Stable = metrics.stability_verdict over the final",
+        "second, >= 3 s after the push: no fall, no saturation storm, stance foot not sliding, speed,",
+        "sideways drift and heading back near the command.",
+        "",
+        "| force | speed | " + " | ".join(head) + " |",
+        "|---" * (len(head) + 2) + "|",
+    ]
+    groups = {"sagittal": sc.SAGITTAL, "lateral": sc.LATERAL}
+    keys = sorted({(r["spec"]["force"], r["spec"]["v"]) for r in runs})
+    for force, v in keys:
+        here = [r for r in runs if r["spec"]["force"] == force and r["spec"]["v"] == v]
+        cells = []
+        for h in head:
+            dirs = groups.get(h, (h,))
+            cells.append(_count([r for r in here if r["spec"]["direction"] in dirs]))
+        lines.append(f"| {force:g} N | {v:.1f} m/s | " + " | ".join(cells) + " |")
+    lines.append("")
+    failed = [n for n in names if col in table.get(n, {}) and table[n][col]["family"] == "pushes_walking"]
+    failed = [n for n in failed if not table[n][col]["pass"]]
+    if failed:
+        lines += ["Not stable:", ""]
+        lines += [f"- {n}: " + "; ".join(table[n][col]["reasons"]) for n in failed]
+        lines.append("")
+    return lines
 
 
 def main() -> None:
@@ -140,30 +368,50 @@ def main() -> None:
     parser.add_argument("--width", type=float, nargs="+", default=[GaitConfig().step_width_m])
     parser.add_argument("--only", nargs="*", default=None, help="scenario names to run")
     parser.add_argument("--no-plots", action="store_true")
-    parser.add_argument("--push-seeds", type=int, default=3, help="random push phases: seeds 0..N-1")
+    parser.add_argument("--push-seeds", type=int, default=3, help="basic: standing push phases, seeds 0..N-1")
     parser.add_argument(
         "--controller", nargs="+", choices=CONTROLLERS, default=[WalkingConfig().controller], help="whole-body law(s)"
     )
+    parser.add_argument("--family", nargs="+", choices=FAMILIES, default=["basic"], help="scenario families")
+    parser.add_argument("--workers", type=int, default=2, help="processes running scenarios (1: in this one)")
+    d = ReportOptions()
+    parser.add_argument("--forces", type=float, nargs="+", default=list(d.walk_push_forces), help="pushes_walking, N")
+    parser.add_argument("--walk-speeds", type=float, nargs="+", default=list(d.walk_push_speeds), help="m/s")
+    parser.add_argument("--walk-push-seeds", type=int, default=d.walk_push_seeds, help="push phases, seeds 0..N-1")
+    parser.add_argument("--vmax", type=float, nargs="+", default=list(d.v_max), help="speed: top speeds, m/s")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    opts = ReportOptions(
+        push_seeds=args.push_seeds,
+        walk_push_forces=tuple(args.forces),
+        walk_push_speeds=tuple(args.walk_speeds),
+        walk_push_seeds=args.walk_push_seeds,
+        v_max=tuple(args.vmax),
+    )
+    jobs: list[Job] = []
+    names: list[str] = []
+    plot_dir = None if args.no_plots else str(args.out)
+    for family in args.family:
+        for index, (scen, _) in enumerate(family_scenarios(family, opts)):
+            if args.only and scen.name not in args.only:
+                continue
+            names.append(scen.name)
+            for controller in args.controller:
+                for width in args.width:
+                    jobs.append(Job(family, index, controller, width, opts, plot_dir))
     table: dict[str, dict[str, dict]] = {}
-    for controller in args.controller:
-        for width in args.width:
-            cfg = dataclasses.replace(sc.config_with_width(width), controller=controller)
-            column = f"{controller} W={width:.2f}"
-            for scen, spec in standard_scenarios(args.push_seeds):
-                if args.only and scen.name not in args.only:
-                    continue
-                result = sc.run_scenario(scen, cfg)
-                summary = evaluate(result, spec)
-                table.setdefault(scen.name, {})[column] = summary
-                if not args.no_plots:
-                    plot(result, summary, args.out / f"{scen.name}_{controller}_W{width:.2f}.png")
-                figs = {k: v for k, v in summary.items() if isinstance(v, float)}
-                figs_txt = " ".join(f"{k}={v:.3f}" for k, v in figs.items())
-                verdict = "PASS" if summary["pass"] else "FAIL"
-                print(f"{column} {scen.name:16s} {verdict} {figs_txt} {summary['fall_reason']}", flush=True)
-    (args.out / "summary.json").write_text(json.dumps(table, indent=1))
+    for name, column, summary in run_jobs(jobs, args.workers):
+        table.setdefault(name, {})[column] = summary
+        figs = {k: v for k, v in summary.items() if isinstance(v, float)}
+        figs_txt = " ".join(f"{k}={v:.3f}" for k, v in figs.items())
+        verdict = "PASS" if summary["pass"] else "FAIL"
+        why = "; ".join(summary.get("reasons", [])) or summary["fall_reason"]
+        print(f"{column} {name:16s} {verdict} {figs_txt} {why}", flush=True)
+    ordered = {n: table[n] for n in names if n in table}
+    (args.out / "summary.json").write_text(json.dumps(ordered, indent=1))
+    md = markdown_summary(ordered, names)
+    (args.out / "summary.md").write_text(md)
+    print(md)
 
 
 if __name__ == "__main__":

@@ -27,8 +27,8 @@ def _integrate_stance(c0: float, v0: float, t: float) -> tuple[float, float]:
 
 def test_omega_from_shared_lip_height() -> None:
     # one H for the MPC's LIP and the WBC's ALIP (shared/limits.toml)
-    assert LIMITS.lip_com_height_m == pytest.approx(0.90)
-    assert MODEL.omega == pytest.approx(math.sqrt(9.81 / 0.90))
+    assert LIMITS.lip_com_height_m == pytest.approx(0.85)
+    assert MODEL.omega == pytest.approx(math.sqrt(9.81 / 0.85))
 
 
 @pytest.mark.parametrize("v0, p", [(0.0, 0.0), (0.5, 0.1), (1.0, 0.176), (0.8, -0.1), (-0.1, 0.2), (0.3, 0.4)])

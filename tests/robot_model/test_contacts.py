@@ -7,6 +7,7 @@ import numpy as np
 
 import robot_model as rm
 from robot_model.contacts import ContactReader
+from tests.conftest import hold_stand_pd
 
 
 def test_every_robot_geom_can_touch_the_floor():
@@ -24,11 +25,7 @@ def test_every_robot_geom_can_touch_the_floor():
 def test_feet_carry_the_weight_at_rest():
     model, data = rm.load_mujoco()
     reader = ContactReader(model)
-    q_des = np.asarray(rm.STAND_JOINT_Q)
-    for _ in range(int(0.5 / model.opt.timestep)):
-        # stiff joint PD (docs/ROBOT.md "Standing": 800-1400 Nm/rad holds a stand for a while)
-        data.ctrl[:] = 1200.0 * (q_des - data.qpos[7:]) - 40.0 * data.qvel[6:]
-        mujoco.mj_step(model, data)
+    hold_stand_pd(model, data)
     forces = reader.foot_forces(data)
     assert np.isclose(forces.sum(), 9.81 * model.body_subtreemass[1], rtol=0.05)
     assert abs(forces[0] - forces[1]) < 0.05 * forces.sum()

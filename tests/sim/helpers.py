@@ -24,8 +24,18 @@ def stand_pd(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     return KP * (STAND_Q - q) - KD * dq
 
 
+#: The ideal sim (robot_model/hardware.py all off): these tests check exact torques and states.
+HARDWARE_OFF = {
+    "friction": {"enabled": False},
+    "torque_speed": {"enabled": False},
+    "latency_ms": 0.0,
+    "noise": {"enabled": False},
+}
+
+
 def sim_config(**tables) -> SimConfig:
-    """SimConfig from nested dicts, validated like a TOML file."""
+    """SimConfig from nested dicts, validated like a TOML file; hardware model off unless given."""
+    tables.setdefault("hardware", HARDWARE_OFF)
     return from_dict(tables, SimConfig, "test")
 
 

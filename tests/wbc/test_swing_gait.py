@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.wbc.config import GaitConfig, SwingConfig
+from services.wbc.config import GaitConfig, SwingConfig, TouchdownConfig
 from services.wbc.gait import LEFT, RIGHT, GaitMode, GaitScheduler
 from services.wbc.swing import SwingTrajectory
 
@@ -44,7 +44,10 @@ def test_swing_velocity_is_derivative_of_position():
 
 
 def test_touchdown_needs_phase_guard_and_force_or_full_phase():
-    cfg = GaitConfig(step_time_s=0.4, min_switch_phase=0.5, touchdown_force_n=40.0, first_step_fraction=0.5)
+    force = TouchdownConfig(mode="force")  # the force rule (the kinematic one: tests/wbc/test_touchdown.py)
+    cfg = GaitConfig(
+        step_time_s=0.4, min_switch_phase=0.5, touchdown_force_n=40.0, first_step_fraction=0.5, touchdown=force
+    )
     g = GaitScheduler(cfg)
     assert g.mode == GaitMode.STAND
     g.start_walking(0.0, RIGHT)

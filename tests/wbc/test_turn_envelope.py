@@ -29,25 +29,30 @@ def test_limit_is_full_when_slow_and_shrinks_linearly_to_the_ratio():
 
 
 def test_fast_walk_turns_within_the_envelope_and_counts_the_cuts():
-    """15 deg steps while ramping to 0.8 m/s: each fast step turns by the envelope's limit, counted.
-    Without the envelope (turn_ratio_at_max_speed = 1) this walk fell after 10 steps."""
+    """15 deg steps while ramping to 0.8 m/s: each fast step turns by the envelope's limit at the
+    faster of the commanded speed and the speed the last step walked, counted. Without the
+    envelope (turn_ratio_at_max_speed = 1) this walk fell after 10 steps."""
     sim = LockstepSim()
     ctrl = WalkingController(WalkingConfig())
     ctrl.configure()
-    lim = ctrl.turn_limit(0.8)
-    assert lim < math.radians(15.0)
-    last, headings = -1, []
+    assert ctrl.turn_limit(0.8) < math.radians(15.0)
+    last, headings, expected, sent = -1, [], [], None
     for _ in range(int(6.0 / sim.control_dt)):
         if sim.time > 0.3 and ctrl.status.step_count != last:
             last = ctrl.status.step_count
             headings.append(ctrl.heading_des)
-            ctrl.set_step_command(min(0.8, 0.2 + 0.15 * last), math.radians(15.0))
+            if sent is not None:  # the command sent a step ago was consumed at this touchdown
+                walked = ctrl.last_step.measured_speed_mps if last > 1 else 0.0
+                expected.append(min(math.radians(15.0), ctrl.turn_limit(max(sent, walked))))
+            sent = min(0.8, 0.2 + 0.15 * last)
+            ctrl.set_step_command(sent, math.radians(15.0))
         sim.step(walking_tick(ctrl, sim))
         assert not sim.fall_status().fallen
-    turns = [b - a for a, b in zip(headings, headings[1:], strict=False)]
+    turns = [b - a for a, b in zip(headings[1:], headings[2:], strict=False)]
     assert max(turns) <= math.radians(15.0) + 1e-9
     fast = turns[-5:]  # the ramp reached 0.8 m/s by the 5th step
-    assert fast == pytest.approx([lim] * len(fast))  # the cut, not a smaller turn
+    assert fast == pytest.approx(expected[-5:], abs=1e-9)  # the cut, not a smaller turn
+    assert all(t < math.radians(15.0) for t in fast)
     assert ctrl.turn_clamps > 0 and ctrl.status.turn_clamps == ctrl.turn_clamps
 
 
