@@ -76,6 +76,8 @@ def _type_name(tp: Any) -> str:
 def _loc(file: str, key: str) -> str:
     if key.split("[", 1)[0] in getattr(file, "overridden", ()):
         return f"--set {key}"
+    if not key.isprintable():  # a key from hostile input may hold newlines: the error stays one line
+        key = repr(key)[1:-1]
     return f"{file}: key '{key}'"
 
 
