@@ -27,6 +27,7 @@ class AlipPrediction:
 
     step_x: float = 0.0  # swing-foot target relative to the stance sole
     step_y: float = 0.0
+    raw_step_x: float = 0.0  # before the clamps (a step beyond the reach shows here)
     raw_step_y: float = 0.0  # before the clamps (a crossover shows here)
     xc_end: float = 0.0  # predicted state at the end of the current step
     yc_end: float = 0.0
@@ -89,6 +90,7 @@ class AlipPlanner:
         cfg = self.config
         step_x = out.xc_end - xc_plus
         step_y = out.yc_end - yc_plus
+        out.raw_step_x = step_x
         out.raw_step_y = step_y
         out.step_x = min(max(step_x, -cfg.max_step_x_m), cfg.max_step_x_m)  # scalar min/max: np.clip is ~5 us
         # the swing foot must stay on its own side (no leg crossing): left swing -> +y

@@ -96,7 +96,13 @@ class GaitConfig:
     step_time_change_weight: float = 1e4  # cost per s^2 of change, against (kg m^2/s)^2 of L error
     adapt_phase_window: tuple[float, float] = (0.15, 0.8)
     clamp_active_margin_m: float = 0.01
-    max_swing_speed_mps: float = 1.5  # a re-timed step must leave the swing foot time to arrive
+    #: a re-timed step must leave the swing foot time to arrive (mean speed over the rest of the
+    #: swing). 1.5 m/s until session 8 forbade every shorter step after a 200 N forward push at
+    #: 0.8 m/s (0.9 m to go), and the robot ran away; the swing itself peaks at ~5 m/s at 1.4 m/s.
+    max_swing_speed_mps: float = 3.0
+    #: re-time also when the sagittal placement clamp (AlipConfig.max_step_x_m) binds: a hard
+    #: forward push at 0.8 m/s asks for a step beyond the reach, and stepping sooner brakes sooner
+    adapt_on_sagittal_clamp: bool = True
     #: duration of the first step out of a stand, as a fraction of T (gait.py start_walking)
     first_step_fraction: float = 0.5
 

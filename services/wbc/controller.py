@@ -423,7 +423,10 @@ class WalkingController:
             pred = self.alip.plan(xc, yc, lx, ly, remaining, v_des, 0.0, stance == LEFT)
             self._target_xy[0] = p_st[0] + c * pred.step_x - sn * pred.step_y
             self._target_xy[1] = p_st[1] + sn * pred.step_x + c * pred.step_y
-            if abs(pred.raw_step_y - pred.step_y) > cfg.gait.clamp_active_margin_m:
+            margin = cfg.gait.clamp_active_margin_m
+            if abs(pred.raw_step_y - pred.step_y) > margin or (
+                cfg.gait.adapt_on_sagittal_clamp and abs(pred.raw_step_x - pred.step_x) > margin
+            ):
                 self._adapt_step_time(t, xc, yc, lx, ly, stance == LEFT, pred.ly_des, swing)
                 s = gait.phase
         # ---- swing foot ----

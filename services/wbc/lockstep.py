@@ -151,6 +151,19 @@ class LockstepSim:
         mujoco.mj_subtreeVel(self.model, self.data)
         return self.data.subtree_linvel[self.pelvis_id].copy()
 
+    def sole_speed_xy(self, foot: int) -> float:
+        """True horizontal speed of a sole (m/s; 0 = LEFT, 1 = RIGHT): the slip metric's input,
+        independent of what the controller estimates."""
+        if not hasattr(self, "_sole_sites"):
+            self._sole_sites = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, n) for n in rm.FOOT_FRAMES]
+            self._vel6 = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._sole_sites[foot], self._vel6, 0)
+        return float(np.hypot(self._vel6[3], self._vel6[4]))
+
+    def pelvis_yaw(self) -> float:
+        r = self.data.xmat[self.pelvis_id]
+        return float(np.arctan2(r[3], r[0]))
+
 
 def walking_tick(ctrl, sim: LockstepSim) -> np.ndarray:
     """One WalkingController tick from the simulator's current state (returns the reused torque array).

@@ -16,9 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robot_model.hardware import HardwareConfig
 from robot_model.terrain import Terrain
 from services.wbc.config import GaitConfig, WalkingConfig
 from services.wbc.controller import StepRecord, WalkingController
+from services.wbc.estimator import EstimateError
 from services.wbc.lockstep import LockstepSim, walking_tick
 
 #: step index (0-based, counted from the first command) -> (v_sagittal_mps, heading_change_rad), or
@@ -63,6 +65,8 @@ class ScenarioResult:
     step_width_m: float = 0.0
     commanded: list[tuple[float, float, float]] = field(default_factory=list)  # (t, v, dtheta)
     pushes: tuple[Push, ...] = ()  # the scenario's, so a verdict can judge the time after the last one
+    #: the base state estimate against the sim's truth, every tick (None: the controller read ground truth)
+    estimate_error: EstimateError | None = None
 
     def speed_over(self, t0: float, t1: float) -> float:
         """Average CoM speed (m/s) along the mean heading between two times."""
@@ -82,9 +86,12 @@ def run_scenario(
     config: WalkingConfig | None = None,
     log_rate_hz: float = 100.0,
     stop_on_fall: bool = True,
+    hardware: HardwareConfig | None = None,
 ) -> ScenarioResult:
+    """Run ``scenario`` in lockstep; ``hardware``: the sim's hardware model (None: the ideal sim,
+    ``HardwareConfig()``: the live sim's defaults, robot_model/hardware.py)."""
     config = config or WalkingConfig()
-    sim = LockstepSim(terrain=scenario.terrain)
+    sim = LockstepSim(terrain=scenario.terrain, hardware=hardware)
     sim.substeps = max(1, round(config.control_dt_s / float(sim.model.opt.timestep)))
     ctrl = WalkingController(config)
     ctrl.configure()
@@ -102,6 +109,7 @@ def run_scenario(
     compute = np.zeros(n_ticks)
     steps: list[StepRecord] = []
     commanded: list[tuple[float, float, float]] = []
+    est_err = EstimateError() if config.estimator.enabled else None
     fallen, reason, t_fall = False, "", math.nan
     step_sent = -1  # last step index a command was sent for
     cmd_index = 0
@@ -133,23 +141,25 @@ def run_scenario(
         t0 = time.perf_counter()
         tau = walking_tick(ctrl, sim)
         compute[k] = time.perf_counter() - t0
+        if est_err is not None:  # the estimate of this tick's state, before the physics moves on
+            e, s = ctrl.estimator, sim.state
+            est_err.add(e.base_linvel_world, s.base_linvel_world, e.base_quat_wxyz, s.base_quat_wxyz)
         sim.step(tau)
         if ctrl.last_step.index != last_step_seen:
             last_step_seen = ctrl.last_step.index
             steps.append(copy.copy(ctrl.last_step))
         if k % decim == 0 and k_log < n_log:
-            dyn = ctrl.dyn
+            # the sim's truth, not the controller's estimate: these logs judge the walk
             t_log[k_log] = t
-            com[k_log] = dyn.com
-            com_vel[k_log] = dyn.com_vel
-            r = dyn.pelvis_rotation
-            yaw[k_log] = math.atan2(r[1, 0], r[0, 0])
+            com[k_log] = sim.com()
+            com_vel[k_log] = sim.com_velocity()
+            yaw[k_log] = sim.pelvis_yaw()
             heading[k_log] = ctrl.heading_des
             sat[k_log] = ctrl.status.saturated_joints / len(tau)
             mode[k_log] = ctrl.status.mode
             st = ctrl.status.stance_foot
             feet = (st,) if st >= 0 else (0, 1)
-            slip[k_log] = max(float(np.hypot(*dyn.foot_velocity_world(f)[0:2])) for f in feet)
+            slip[k_log] = max(sim.sole_speed_xy(f) for f in feet)
             k_log += 1
         status = sim.fall_status()
         if status.fallen and not fallen:
@@ -175,6 +185,7 @@ def run_scenario(
         step_width_m=config.gait.step_width_m,
         commanded=commanded,
         pushes=scenario.pushes,
+        estimate_error=est_err,
     )
 
 

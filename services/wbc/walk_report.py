@@ -3,6 +3,11 @@
     .venv/bin/python -m services.wbc.walk_report [--out logs/walk_report] [--width 0.25 0.4] [--only NAME ...]
         [--controller passivity qp] [--family basic pushes_walking terrain speed] [--workers 2]
         [--forces 150 200 250 300] [--walk-speeds 0.3 0.8] [--walk-push-seeds 5] [--vmax 0.6 0.8 ...]
+        [--state estimator ground-truth] [--ideal-sim]
+
+The sim runs with its hardware model (friction, torque-speed limit, latency, noise:
+robot_model/hardware.py) unless ``--ideal-sim``; the controller reads its base state estimate
+(docs/WALKING.md sec. 7) or, with ``--state ground-truth``, the sim's true base state.
 
 Families: ``basic`` (the tests/wbc suite: stand, straight, turn, ramp, standing pushes, stop),
 ``pushes_walking`` (one push while walking at each speed, direction, force and seed, judged by
@@ -34,6 +39,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from robot_model import terrain as rm_terrain  # noqa: E402
+from robot_model.hardware import HardwareConfig  # noqa: E402
 from services.wbc import metrics  # noqa: E402
 from services.wbc import scenarios as sc  # noqa: E402
 from services.wbc.config import CONTROLLERS, GaitConfig, WalkingConfig  # noqa: E402
@@ -124,6 +130,9 @@ def evaluate(result: sc.ScenarioResult, spec: dict) -> dict:
     out["slip_median_mps"] = metrics.slip_median_mps(result)
     out["compute_median_us"] = float(np.median(result.compute_s) * 1e6)
     out["compute_p99_us"] = float(np.percentile(result.compute_s, 99) * 1e6)
+    if result.estimate_error is not None and result.estimate_error.samples:
+        out["est_velocity_rms_mps"] = result.estimate_error.velocity_rms_mps
+        out["est_orientation_rms_rad"] = result.estimate_error.orientation_rms_rad
     kind = spec["kind"]
     if result.fallen:
         out["fall_time_s"] = result.fall_time_s
@@ -229,23 +238,28 @@ class Job:
     width_m: float
     opts: ReportOptions
     plot_dir: str | None  # None: no PNG
+    estimator: bool = True  # the controller on its base state estimate (False: ground truth)
+    hardware: bool = True  # the sim's hardware model (robot_model/hardware.py; False: the ideal sim)
 
 
-def column_name(controller: str, width_m: float) -> str:
-    return f"{controller} W={width_m:.2f}"
+def column_name(controller: str, width_m: float, estimator: bool = True, hardware: bool = True) -> str:
+    state = "estimator" if estimator else "ground truth"
+    return f"{controller} W={width_m:.2f} {state}" + ("" if hardware else " ideal sim")
 
 
 def run_job(job: Job) -> tuple[str, str, dict]:
     """Run one scenario (in a worker process): (scenario name, column, summary)."""
     scen, spec = family_scenarios(job.family, job.opts)[job.index]
     cfg = dataclasses.replace(sc.config_with_width(job.width_m), controller=job.controller)
-    result = sc.run_scenario(scen, cfg)
+    cfg = dataclasses.replace(cfg, estimator=dataclasses.replace(cfg.estimator, enabled=job.estimator))
+    result = sc.run_scenario(scen, cfg, hardware=HardwareConfig() if job.hardware else None)
     summary = evaluate(result, spec)
     summary["family"] = job.family
     summary["spec"] = spec
     if job.plot_dir is not None:
-        plot(result, summary, Path(job.plot_dir) / f"{scen.name}_{job.controller}_W{job.width_m:.2f}.png")
-    return scen.name, column_name(job.controller, job.width_m), summary
+        tag = ("" if job.estimator else "_gt") + ("" if job.hardware else "_ideal")
+        plot(result, summary, Path(job.plot_dir) / f"{scen.name}_{job.controller}_W{job.width_m:.2f}{tag}.png")
+    return scen.name, column_name(job.controller, job.width_m, job.estimator, job.hardware), summary
 
 
 def run_jobs(jobs: list[Job], workers: int) -> Iterator[tuple[str, str, dict]]:
@@ -303,7 +317,33 @@ def markdown_summary(table: dict[str, dict[str, dict]], names: list[str]) -> str
             lines += _terrain_section(col, runs["terrain"])
         if runs.get("speed"):
             lines += _speed_section(col, runs["speed"])
+    lines += _estimate_section(columns, by_family, table)
     return "\n".join(lines) + "\n"
+
+
+def _estimate_section(
+    columns: list[str], by_family: dict[str, list[str]], table: dict[str, dict[str, dict]]
+) -> list[str]:
+    """Base state estimate against the sim's truth (runs with the estimator): median and worst
+    per-run RMS of the base velocity and orientation errors, per family."""
+    rows = []
+    for col in columns:
+        for family, names in by_family.items():
+            runs = [table[n][col] for n in names if "est_velocity_rms_mps" in table[n].get(col, {})]
+            if not runs:
+                continue
+            v = np.array([r["est_velocity_rms_mps"] for r in runs]) * 1e3
+            a = np.array([r["est_orientation_rms_rad"] for r in runs]) * 1e3
+            rows.append(
+                f"| {col} | {family} | {len(runs)} | {np.median(v):.1f} / {v.max():.1f} | "
+                f"{np.median(a):.2f} / {a.max():.2f} |"
+            )
+    if not rows:
+        return []
+    head = ["## base state estimate vs the sim's truth", "", "Per run: RMS over every tick (falls included,"]
+    head += ["up to the fall). Cells: median / worst run.", ""]
+    head += ["| column | family | runs | velocity RMS (mm/s) | orientation RMS (mrad) |", "|---|---|---|---|---|"]
+    return [*head, *rows, ""]
 
 
 def _terrain_section(col: str, runs: list[dict]) -> list[str]:
@@ -379,6 +419,13 @@ def main() -> None:
     parser.add_argument("--walk-speeds", type=float, nargs="+", default=list(d.walk_push_speeds), help="m/s")
     parser.add_argument("--walk-push-seeds", type=int, default=d.walk_push_seeds, help="push phases, seeds 0..N-1")
     parser.add_argument("--vmax", type=float, nargs="+", default=list(d.v_max), help="speed: top speeds, m/s")
+    parser.add_argument(
+        "--state", nargs="+", choices=("estimator", "ground-truth"), default=["estimator"],
+        help="what the controller reads: its base state estimate (the default) and/or the sim's ground truth",
+    )  # fmt: skip
+    parser.add_argument(
+        "--ideal-sim", action="store_true", help="without the sim's hardware model (friction, torque-speed, noise)"
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     opts = ReportOptions(
@@ -398,7 +445,9 @@ def main() -> None:
             names.append(scen.name)
             for controller in args.controller:
                 for width in args.width:
-                    jobs.append(Job(family, index, controller, width, opts, plot_dir))
+                    for state in args.state:
+                        est = state == "estimator"
+                        jobs.append(Job(family, index, controller, width, opts, plot_dir, est, not args.ideal_sim))
     table: dict[str, dict[str, dict]] = {}
     for name, column, summary in run_jobs(jobs, args.workers):
         table.setdefault(name, {})[column] = summary

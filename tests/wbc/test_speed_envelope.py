@@ -6,8 +6,6 @@ noise: robot_model/hardware.py), the conditions the demo and the evaluation walk
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import pytest
 
@@ -97,20 +95,15 @@ def test_joint_guard_brakes_past_the_rated_speed_and_applies_the_envelope():
     np.testing.assert_array_equal(tau, 10.0)
 
 
-def _with_hardware(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(sc, "LockstepSim", functools.partial(sc.LockstepSim, hardware=HardwareConfig()))
-
-
 @pytest.mark.slow
-def test_walks_1_4_mps_from_a_stand_and_stops_with_the_hardware_model(monkeypatch: pytest.MonkeyPatch):
+def test_walks_1_4_mps_from_a_stand_and_stops_with_the_hardware_model():
     """Commanded 1.4 m/s at once from a stand (the controller ramps it), held 20 steps, then "stop"
     (no commands): the robot reaches 1.4 m/s, holds it and ends standing."""
-    _with_hardware(monkeypatch)
 
     def schedule(i: int) -> tuple[float, float] | None:
         return (1.4, 0.0) if i < 34 else None
 
-    result = sc.run_scenario(sc.Scenario("fast", 0.5 + 0.4 * 34 + 4.0, schedule), CFG)
+    result = sc.run_scenario(sc.Scenario("fast", 0.5 + 0.4 * 34 + 4.0, schedule), CFG, hardware=HardwareConfig())
     assert_not_fallen(result)
     held = [s.measured_speed_mps for s in result.steps if s.commanded_speed_mps == pytest.approx(1.4)]
     assert len(held) >= 20
@@ -120,15 +113,14 @@ def test_walks_1_4_mps_from_a_stand_and_stops_with_the_hardware_model(monkeypatc
 
 
 @pytest.mark.slow
-def test_brakes_from_1_4_mps_to_a_stop_command(monkeypatch: pytest.MonkeyPatch):
+def test_brakes_from_1_4_mps_to_a_stop_command():
     """1.4 m/s, then v = 0 commanded: the drop limit brakes over a few steps and the robot stops."""
-    _with_hardware(monkeypatch)
     cfg = CFG
 
     def schedule(i: int) -> tuple[float, float] | None:
         return (1.4, 0.0) if i < 26 else (0.0, 0.0) if i < 36 else None
 
-    result = sc.run_scenario(sc.Scenario("brake", 0.5 + 0.4 * 36 + 3.0, schedule), cfg)
+    result = sc.run_scenario(sc.Scenario("brake", 0.5 + 0.4 * 36 + 3.0, schedule), cfg, hardware=HardwareConfig())
     assert_not_fallen(result)
     after = [s for s in result.steps if s.t_touchdown > 0.5 + 0.4 * 30]
     assert abs(after[-1].measured_speed_mps) < 0.15
