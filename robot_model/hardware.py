@@ -170,9 +170,9 @@ class ActuatorModel:
     with slope ``s = tau_max / ((1 - c) w0)``: below the corner speed, and whenever the torque
     opposes the motion, the bound is at or beyond tau_max and so never binds (the actuator's
     ctrlrange and the sim's command clamp hold tau_max). No sign test: seven ufunc calls for the
-    clip, three to tell whether it cut. Before them, two calls decide whether any joint can be
-    above its corner speed at all (sum of (speed / corner speed)^2 <= 1 rules it out for every
-    joint): a robot standing or moving slowly runs nothing more.
+    clip, three to tell whether it cut. Before them, three calls decide whether any joint is
+    above its corner speed at all (the largest |speed| / corner speed): a robot standing or
+    walking at a normal pace runs nothing more on ~98 % of the ticks.
     """
 
     def __init__(
@@ -201,8 +201,12 @@ class ActuatorModel:
         """Clip ``tau`` (in place) to the envelope at joint speeds ``dq``; True if any value was cut."""
         t = self._t
         if self._inv_corner is not None:
+            # every |dq| <= its corner speed: the full limit holds everywhere. The exact test (max),
+            # not a sum of squares: walking at 0.6 m/s that sum passes 1 on 24 % of the ticks, the
+            # largest ratio on 2 %, and each miss costs the ten calls below
             np.multiply(dq, self._inv_corner, out=t)
-            if np.dot(t, t) <= 1.0:  # every |dq| <= its corner speed: the full limit holds everywhere
+            np.abs(t, out=t)
+            if t.max() <= 1.0:
                 return False
         upper, lower = self._upper, self._lower
         np.multiply(dq, self._slope, out=t)

@@ -103,7 +103,7 @@ class RobotDynamics:
             np.matmul(J, self.v, out=self.foot_vel_world[swing_foot])
 
     def foot_velocity_world(self, foot: int) -> np.ndarray:
-        """A sole's [linear; angular] velocity in world axes (for logs and tests; allocates)."""
+        """A sole's [linear; angular] velocity in world axes (one Pinocchio call; returns a new array)."""
         fid = self.foot_frame_ids[foot]
         return pin.getFrameVelocity(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED).vector
 

@@ -42,6 +42,7 @@ class GaitScheduler:
         self._anchor_phase = 0.0
         self.step_count = 0
         self.last_switch_t = -1e9
+        self.stall_ticks = 0  # kinematic touchdown: consecutive ticks the swing sole has stalled
 
     @property
     def swing(self) -> int:
@@ -95,9 +96,6 @@ class GaitScheduler:
         self.phase_rate = (1.0 - self._anchor_phase) / max(remaining_s, 1e-3)
         self.step_duration_s = (t - self.step_start_t) + remaining_s
         return True
-
-    #: kinematic touchdown: ticks in a row the swing sole has stalled (per instance once counted)
-    stall_ticks: int = 0
 
     def touchdown(
         self,

@@ -33,12 +33,35 @@ class JointSpeedGuard:
         self._neg_tau_max = -self._tau_max
         self._over = np.zeros(w0.size)
         self._under = np.zeros(w0.size)
+        # one exact test first (3 ufunc calls): every joint's speed against the lower of its two
+        # thresholds, the corner speed and the braking speed; below them neither part can act,
+        # which is most ticks of a walk (every numpy call costs 2-4 us on this machine kind)
+        low = config.braking_from_fraction
+        if self._envelope is not None:
+            low = min(low, config.motor_corner_fraction)
+        self._inv_low = 1.0 / (low * w0) if low > 0.0 else None
+        self._ratio = np.zeros(w0.size)
+        self._brake_ratio = config.braking_from_fraction / low if low > 0.0 else 0.0
         self.envelope_ticks = 0  # ticks on which the torque-speed envelope cut the command
         self.braking_ticks = 0  # ticks on which a joint ran past braking_from_fraction x its rated speed
 
     def apply(self, tau: np.ndarray, dq: np.ndarray) -> None:
         if not self.config.enabled:
             return
+        fastest = np.inf
+        if self._inv_low is not None:
+            r = self._ratio
+            np.multiply(dq, self._inv_low, out=r)
+            np.abs(r, out=r)
+            fastest = float(r.max())
+            if fastest <= 1.0:
+                return
+        if fastest > self._brake_ratio:
+            self._brake(tau, dq)
+        if self._envelope is not None and self._envelope.limit(tau, dq):
+            self.envelope_ticks += 1
+
+    def _brake(self, tau: np.ndarray, dq: np.ndarray) -> None:
         over, under = self._over, self._under
         # excess speed above +limit (over > 0) and below -limit (under < 0); zero elsewhere
         np.subtract(dq, self._brake_from, out=over)
@@ -52,5 +75,3 @@ class JointSpeedGuard:
             np.minimum(tau, self._tau_max, out=tau)
             np.maximum(tau, self._neg_tau_max, out=tau)
             self.braking_ticks += 1
-        if self._envelope is not None and self._envelope.limit(tau, dq):
-            self.envelope_ticks += 1

@@ -70,6 +70,8 @@ class LockstepSim:
         self._setup_hardware()
         self.contacts = ContactReader(self.model)
         self.pelvis_id = self.contacts.pelvis_id
+        self._sole_sites = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, n) for n in rm.FOOT_FRAMES]
+        self._vel6 = np.zeros(6)
         self._forces = np.zeros(2)
         d = self.data
         self._true = (  # what the noise model reads: joint q/dq and the IMU sensors
@@ -154,9 +156,6 @@ class LockstepSim:
     def sole_speed_xy(self, foot: int) -> float:
         """True horizontal speed of a sole (m/s; 0 = LEFT, 1 = RIGHT): the slip metric's input,
         independent of what the controller estimates."""
-        if not hasattr(self, "_sole_sites"):
-            self._sole_sites = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, n) for n in rm.FOOT_FRAMES]
-            self._vel6 = np.zeros(6)
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._sole_sites[foot], self._vel6, 0)
         return float(np.hypot(self._vel6[3], self._vel6[4]))
 
