@@ -18,6 +18,7 @@ no-STL, plus the safe decoder).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -38,8 +39,20 @@ from offline.planner.baselines import (  # noqa: E402
     constant_velocity_sampled_feasible,
     feasible_oracle,
     goal_directed,
+    goal_directed_sampled,
+    social_force,
 )
+from offline.planner.deployed import deploy, person_groups  # noqa: E402
 from offline.planner.metrics import summarize  # noqa: E402
+from offline.planner.tune_baselines import (  # noqa: E402
+    FORCE_NEIGHBOURS,
+    force_params,
+    tune_goal_directed,
+    tune_social_force,
+    val_subset,
+)
+from offline.stats import Estimate, bootstrap_mean, fmt_ci  # noqa: E402
+from services.planner.selection import SELECTION_RULES  # noqa: E402
 from services.planner.stl import biped_specs  # noqa: E402
 from shared.limits import LIMITS_PATH, load_limits  # noqa: E402
 
@@ -50,9 +63,18 @@ BASELINE_LABEL = {
     "cv_sampled": "const. velocity sampled (CVM-S)",
     "goal_cs": "goal-directed const. speed",
     "cv_sampled_feasible": "CVM-S clipped to the limits",
+    "goal_sampled": "goal-aware CVM-S (tuned on val)",
+    "social_force": "goal-aware social force, sampled (tuned on val)",
     "gt": "ground truth (reference)",
     "oracle": "feasible oracle: closest STL-satisfying path to GT (reference)",
 }
+
+
+#: the rule the run-time wrapper uses (services/planner/config.toml ``selection``), the main table's
+DEPLOYED_RULE = "mode"
+#: methods scored as references, not as predictors (no deployed path)
+REFERENCES = ("gt", "oracle")
+FORCE_BATCH = 2048
 
 
 @torch.no_grad()
@@ -86,6 +108,12 @@ def evaluate_split(
     limits = load_limits(limits_path)
     specs = biped_specs(limits)
     fut, past, goal = (torch.from_numpy(getattr(data, k)) for k in ("future", "ego_past", "goal"))
+    val = val_subset(data_root, split, cache_dir, seed)
+    tuning = {
+        "goal_sampled": tune_goal_directed(val, num_samples, seed),
+        "social_force": tune_social_force(val, num_samples, seed, limits.step_time_s),
+    }
+    gbest = tuning["goal_sampled"]["best"]
     methods: dict[str, torch.Tensor] = {
         "gt": fut[:, None],
         "cv": torch.from_numpy(constant_velocity(data.ego_past)),
@@ -94,10 +122,34 @@ def evaluate_split(
         "cv_sampled_feasible": torch.from_numpy(
             constant_velocity_sampled_feasible(data.ego_past, data.goal, limits, num_samples, seed=seed)
         ),
+        "goal_sampled": torch.from_numpy(
+            goal_directed_sampled(
+                data.ego_past, data.goal, num_samples, gbest["sigma_heading_deg"], gbest["sigma_speed"], seed=seed
+            )
+        ),
+        "social_force": torch.from_numpy(
+            _social_force_batched(data, force_params(tuning["social_force"]), limits.step_time_s, num_samples, seed)
+        ),
     }
     if oracle:
         methods["oracle"] = feasible_oracle(fut, past, goal, limits)
+    # each sampled method's mode path (a deployed-path candidate): its noiseless version
+    mode: dict[str, np.ndarray] = {
+        "cv_sampled": methods["cv"][:, 0].numpy(),
+        "goal_sampled": methods["goal_cs"][:, 0].numpy(),
+        "cv_sampled_feasible": constant_velocity_sampled_feasible(
+            data.ego_past, data.goal, limits, 1, sigma_deg=0.0, seed=seed
+        )[:, 0],
+        "social_force": _social_force_batched(
+            data,
+            dataclasses.replace(force_params(tuning["social_force"]), sigma_heading_deg=0.0, sigma_speed=0.0),
+            limits.step_time_s,
+            1,
+            seed,
+        )[:, 0],
+    }
     info: dict[str, Any] = {}
+    val_rules: dict[str, dict[str, float]] = {}
     gen = torch.Generator().manual_seed(seed)
     z_cache: dict[int, torch.Tensor] = {}
     for variant in VARIANTS:
@@ -110,6 +162,8 @@ def evaluate_split(
         if zdim not in z_cache:  # same latent draws for every planner of this split
             z_cache[zdim] = torch.randn(len(data), num_samples, zdim, generator=gen)
         methods[variant], ms = run_planner(module, data, z_cache[zdim])
+        mode[variant] = run_planner(module, data, torch.zeros(len(data), 1, zdim))[0][:, 0].numpy()
+        val_rules[variant] = _rules_on(module, val, specs, num_samples, seed)
         meta = json.loads(extra["meta.json"] or "{}")
         info[variant] = {
             "file": str(path),
@@ -118,13 +172,69 @@ def evaluate_split(
             "train_seconds": meta.get("train_seconds"),
             "best_epoch": meta.get("best_epoch"),
         }
-    results: dict[str, Any] = {"split": split, "windows": len(data), "methods": {}, "models": info}
+    groups = person_groups(data)
+    results: dict[str, Any] = {
+        "split": split,
+        "windows": len(data),
+        "people": int(len(np.unique(groups))),
+        "methods": {},
+        "ci": {},
+        "deployed": {},
+        "tuning": tuning,
+        "val_rules": val_rules,
+        "models": info,
+    }
     per_window: dict[str, dict[str, np.ndarray]] = {}
     for name, samples in methods.items():
         summary, per = summarize(samples, fut, past, goal, specs)
         results["methods"][name] = summary
+        results["ci"][name] = _intervals(per, samples.shape[1], groups)
         per_window[name] = per
+        if name in REFERENCES:
+            continue
+        chosen = deploy(samples, data, specs, SELECTION_RULES, mode.get(name))
+        results["deployed"][name] = {r: d.summary(groups) for r, d in chosen.items()}
+        per["deployed_ade"] = chosen[DEPLOYED_RULE].ade
     return results, per_window
+
+
+def _rules_on(module: torch.jit.ScriptModule, val: EgoSamples, specs, num_samples: int, seed: int) -> dict[str, float]:
+    """Deployed ADE of every selection rule on the val subset: the rule is chosen here, not on test."""
+    zdim = int(module.zdim)
+    z = torch.randn(len(val), num_samples, zdim, generator=torch.Generator().manual_seed(seed))
+    samples, _ = run_planner(module, val, z)
+    mode = run_planner(module, val, torch.zeros(len(val), 1, zdim))[0][:, 0].numpy()
+    return {r: float(d.ade.mean()) for r, d in deploy(samples, val, specs, SELECTION_RULES, mode).items()}
+
+
+def _social_force_batched(data: EgoSamples, params, step_time_s: float, num_samples: int, seed: int) -> np.ndarray:
+    """The social force baseline over every window, in batches (its pairwise forces are [B, K, M])."""
+    out = []
+    for start in range(0, len(data), FORCE_BATCH):
+        idx = np.arange(start, min(start + FORCE_BATCH, len(data)))
+        b = data.padded_batch(idx, max_neighbours=FORCE_NEIGHBOURS)
+        out.append(
+            social_force(
+                data.ego_past[idx],
+                data.goal[idx],
+                b["neigh_past"],
+                b["neigh_mask"],
+                params,
+                step_time_s,
+                num_samples,
+                seed + start,
+            )
+        )
+    return np.concatenate(out)
+
+
+def _intervals(per: dict[str, np.ndarray], k: int, groups: np.ndarray) -> dict[str, dict[str, float]]:
+    """Cluster-bootstrap intervals (one cluster per person) of best-of-K errors and sample violation rates."""
+    out = {key: bootstrap_mean(per[key], groups).as_dict() for key in ("ade_best", "fde_best")}
+    for name in ("vel", "dtheta"):
+        per_window_rate = (per[f"{name}_violation"].reshape(-1, k) > 0).mean(axis=1)
+        out[f"{name}_rate"] = bootstrap_mean(per_window_rate, groups).as_dict()
+    return out
 
 
 def _fmt(m: dict[str, float]) -> str:
@@ -167,9 +277,10 @@ def markdown_table(all_results: list[dict[str, Any]], command: str, limits_path:
         "violates the velocity bounds there.",
         "",
     ]
+    lines += deployed_tables(all_results)
     for block, splits in (("UNIV, ZARA1, ZARA2, HOTEL", ("univ", "zara1", "zara2", "hotel")), ("ETH", ("eth",))):
         lines += [
-            f"## {block}",
+            f"## All samples: {block}",
             "",
             "| split | method | best-of-20 ADE / FDE | mean ADE / FDE | vel. viol. rate / mag | "
             "heading viol. rate / mag |",
@@ -185,7 +296,8 @@ def markdown_table(all_results: list[dict[str, Any]], command: str, limits_path:
     lines += [
         "## Must-show checks (STL vs no-STL, learned vs baselines)",
         "",
-        "Baselines = const. velocity, CVM-S, goal-directed (all free to break the limits). The feasible",
+        "Baselines = const. velocity, CVM-S, goal-directed, goal-aware CVM-S, social force (all free to break",
+        "the limits). The feasible",
         "oracle is the ground truth's closest path that satisfies both specs: no STL-compliant planner's",
         "best-of-20 ADE can be expected below it.",
         "",
@@ -199,7 +311,9 @@ def markdown_table(all_results: list[dict[str, Any]], command: str, limits_path:
         if "nostl" not in m or "stl" not in m:
             continue
         a, b = m["nostl"], m["stl"]
-        best_base = min(m[k]["ade_best"] for k in ("cv", "cv_sampled", "goal_cs"))
+        best_base = min(
+            m[k]["ade_best"] for k in ("cv", "cv_sampled", "goal_cs", "goal_sampled", "social_force") if k in m
+        )
         safe = m.get("safe")
         safe_rates = f"{100 * safe['vel_rate']:.1f}% / {100 * safe['dtheta_rate']:.1f}%" if safe else "-"
         safe_ade = _delta(a["ade_best"], safe["ade_best"]) if safe else "-"
@@ -245,6 +359,142 @@ def markdown_table(all_results: list[dict[str, Any]], command: str, limits_path:
                 else f"| {r['split']} | {v} | {i['bytes'] / 1e6:.2f} | - | - |"
             )
     return "\n".join(lines) + "\n"
+
+
+def _ci(d: dict[str, float], scale: float = 1.0, digits: int = 3, rate: bool = False) -> str:
+    return fmt_ci(Estimate(d["value"], d["lo"], d["hi"], int(d["n"])), scale, digits, rate)
+
+
+def _label(name: str) -> str:
+    return VARIANT_LABEL.get(name) or BASELINE_LABEL[name]
+
+
+#: predictors the learned planners are held against (the references and the limit-breaking
+#: deterministic ones are in the all-samples table)
+COMPETITORS = ("cv", "cv_sampled", "goal_cs", "cv_sampled_feasible", "goal_sampled", "social_force")
+
+
+def deployed_tables(all_results: list[dict[str, Any]]) -> list[str]:
+    """The deployed path next to best-of-20, the selection rules, and learned vs baselines on it."""
+    lines = [
+        f"## Deployed path vs best-of-20 (selection rule `{DEPLOYED_RULE}`, the planner service's)",
+        "",
+        "Deployed = the one path the run-time wrapper gives the MPC, chosen without the ground truth",
+        "(services/planner/selection.py: least STL violation, then the rule; deterministic methods: their",
+        "path). Brackets: 95 % cluster-bootstrap intervals (2000 resamples of whole pedestrian tracks, whose",
+        "windows overlap). Violated: share of windows whose deployed path breaks the spec.",
+        "",
+        "| split (windows / people) | method | best-of-20 ADE | best-of-20 FDE | deployed ADE | deployed FDE | "
+        "deployed: vel. violated % | deployed: heading violated % | all samples: vel. / heading viol. % |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in all_results:
+        for name, ci in r.get("ci", {}).items():
+            dep = r.get("deployed", {}).get(name, {}).get(DEPLOYED_RULE)
+            cells = [_ci(ci["ade_best"]), _ci(ci["fde_best"])]
+            if dep:
+                cells += [
+                    _ci(dep["ade"]),
+                    _ci(dep["fde"]),
+                    _ci(dep["vel_rate"], 100, 1, True),
+                    _ci(dep["dtheta_rate"], 100, 1, True),
+                ]
+            else:
+                cells += ["(reference)"] * 4
+            cells.append(f"{100 * ci['vel_rate']['value']:.1f} / {100 * ci['dtheta_rate']['value']:.1f}")
+            lines.append(
+                f"| {r['split']} ({r['windows']} / {r.get('people', '-')}) | {_label(name)} | {' | '.join(cells)} |"
+            )
+    lines += [
+        "",
+        "## Selection rules compared (deployed ADE / FDE in m, share of windows violating any spec)",
+        "",
+        "goal: endpoint closest to the goal (the rule before session 9); medoid: least mean distance to the",
+        "other kept candidates; density: highest Gaussian kernel density (0.3 m); mode: the method's mode",
+        "path (CVAE: decode of z = 0; sampled baselines: their noiseless path) if it is kept, else the medoid;",
+        "crowd: medoid of the candidates keeping 0.55 m from every neighbour's constant-velocity prediction.",
+        "Candidates: the K samples, the mode path, the two arrival paths near the goal; every rule first",
+        "keeps the least-violating ones. Deterministic baselines have one path: every rule returns it.",
+        "",
+        "| split | method | " + " | ".join(SELECTION_RULES) + " |",
+        "| --- | --- | " + " | ".join("---" for _ in SELECTION_RULES) + " |",
+    ]
+    for r in all_results:
+        for name, per_rule in r.get("deployed", {}).items():
+            if name not in VARIANTS and name not in (
+                "cv_sampled",
+                "cv_sampled_feasible",
+                "goal_sampled",
+                "social_force",
+            ):
+                continue
+            cells = []
+            for rule in SELECTION_RULES:
+                d = per_rule.get(rule)
+                cells.append(
+                    f"{d['ade']['value']:.3f} / {d['fde']['value']:.3f} ({100 * d['any_rate']['value']:.1f} %)"
+                    if d
+                    else "-"
+                )
+            lines.append(f"| {r['split']} | {_label(name)} | {' | '.join(cells)} |")
+    lines += [
+        "",
+        f"## Learned planners vs every baseline on the deployed path (`{DEPLOYED_RULE}`)",
+        "",
+        "Best baseline = the lowest deployed ADE among " + ", ".join(_label(c) for c in COMPETITORS) + ".",
+        "A planner wins where its deployed ADE interval lies wholly below the best baseline's value.",
+        "",
+        "| split | best baseline: deployed ADE (violating windows %) | no-STL | STL | safe |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for r in all_results:
+        dep = r.get("deployed", {})
+        base = [(dep[c][DEPLOYED_RULE], c) for c in COMPETITORS if c in dep]
+        if not base:
+            continue
+        best, which = min(base, key=lambda b: b[0]["ade"]["value"])
+        cells = []
+        for v in VARIANTS:
+            d = dep.get(v, {}).get(DEPLOYED_RULE)
+            if not d:
+                cells.append("-")
+                continue
+            verdict = (
+                "wins"
+                if d["ade"]["hi"] < best["ade"]["value"]
+                else ("loses" if d["ade"]["lo"] > best["ade"]["value"] else "tie")
+            )
+            cells.append(f"{d['ade']['value']:.3f} ({100 * d['any_rate']['value']:.1f} %): {verdict}")
+        lines.append(
+            f"| {r['split']} | {_label(which)}: {best['ade']['value']:.3f} ({100 * best['any_rate']['value']:.1f} %) | "
+            + " | ".join(cells)
+            + " |"
+        )
+    lines += [
+        "",
+        "## The rule, chosen on val (deployed ADE in m on the val subset; lowest in bold)",
+        "",
+        "| split | planner | " + " | ".join(SELECTION_RULES) + " |",
+        "| --- | --- | " + " | ".join("---" for _ in SELECTION_RULES) + " |",
+    ]
+    for r in all_results:
+        for v, per_rule in r.get("val_rules", {}).items():
+            low = min(per_rule.values())
+            cells = [f"**{a:.3f}**" if a == low else f"{a:.3f}" for a in (per_rule[k] for k in SELECTION_RULES)]
+            lines.append(f"| {r['split']} | {_label(v)} | {' | '.join(cells)} |")
+    lines += ["", "## Baseline noise tuned on val (best-of-20 ADE on a seeded val subset)", ""]
+    lines += ["| split | val windows | goal-aware CVM-S | social force |", "| --- | --- | --- | --- |"]
+    for r in all_results:
+        t = r.get("tuning")
+        if not t:
+            continue
+        g, f = t["goal_sampled"]["best"], t["social_force"]["best"]
+        lines.append(
+            f"| {r['split']} | {t['goal_sampled']['val_windows']} | heading {g['sigma_heading_deg']} deg, speed "
+            f"{g['sigma_speed']}: {g['val_ade_best']:.3f} m | heading {f['sigma_heading_deg']} deg, speed "
+            f"{f['sigma_speed']}, tau {f['relaxation_s']} s: {f['val_ade_best']:.3f} m |"
+        )
+    return lines + [""]
 
 
 def violin_figure(per_window: dict[str, dict[str, dict[str, np.ndarray]]], out: Path) -> None:

@@ -96,6 +96,7 @@ class PlannerService(Service):
                 max_neighbours=config.max_neighbours,
                 robot_timeout_s=config.pose_timeout_s,
                 crowd_timeout_s=config.crowd_timeout_s,
+                selection=config.selection,
             )
         )
         self._model_name = model.name

@@ -34,6 +34,7 @@ class PlannerCoreConfig:
     max_neighbours: int = 64
     robot_timeout_s: float = 0.5
     crowd_timeout_s: float = 0.5
+    selection: str = "mode"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +56,11 @@ class PlannerCore:
     def __init__(self, cfg: PlannerCoreConfig) -> None:
         self.cfg = cfg
         self.planner = SocialPlanner(
-            cfg.model_path, num_samples=cfg.num_samples, seed=cfg.seed, max_neighbours=cfg.max_neighbours
+            cfg.model_path,
+            num_samples=cfg.num_samples,
+            seed=cfg.seed,
+            max_neighbours=cfg.max_neighbours,
+            selection=cfg.selection,
         )
         self.horizon = self.planner.horizon
         self._last_robot_xy: np.ndarray | None = None
@@ -96,7 +101,8 @@ class PlannerCore:
         scores = PlanScores(
             res.violation, res.goal_distance_m, res.index, res.num_neighbours, dropped, False, crowd_stale, False, ""
         )
-        return res.path, res.samples[: self.cfg.num_samples], scores
+        # every candidate (samples, mode decode, arrival paths), so ``selected`` indexes into them
+        return res.path, res.samples, scores
 
     @staticmethod
     def _older(now_s: float | None, stamp_s: float | None, timeout_s: float) -> bool:

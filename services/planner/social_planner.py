@@ -16,14 +16,17 @@ the robot's current position; neighbours = people within 4 m now, nearest first,
 at most ``max_neighbours`` (training never saw more than ~33; the cap bounds the
 latency with 200+ people around).
 
-Selection rule (documented for the MPC): among the K samples
+Selection (documented for the MPC; services/planner/selection.py): among the K samples
   1. lowest total STL violation ``ReLU(-rho_vel)/v_sag_max + ReLU(-rho_dtheta)/dtheta_max``
      (normalised so m/s and rad add up; 0 for every path that satisfies both specs),
-  2. then the endpoint closest to the goal,
+  2. then the ``selection`` rule's choice among those (``goal``: the endpoint closest to the
+     goal; ``medoid`` (the default, docs/PLANNER.md), ``density``, ``mode``, ``crowd``: see
+     selection.py),
   3. then the lowest sample index (deterministic).
-When the goal is closer than one maximum-speed step, two extra candidates join the
-samples: "step onto the goal and stay" and "stay in place" (both are scored by the same
-rule, so a goal behind the robot, which would need a large heading change, yields "stay").
+The decode of the prior's mode (z = 0) joins the K samples as candidate K. When the goal is
+closer than one maximum-speed step, two more candidates join: "step onto the goal and stay" and
+"stay in place" (scored by the same rule, so a goal behind the robot, which would need a large
+heading change, yields "stay").
 """
 
 from __future__ import annotations
@@ -36,6 +39,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from services.planner.selection import (
+    SELECTION_RULES,
+    arrival_candidates,
+    crowd_clearance,
+    normalised_violation,
+    select,
+)
 from services.planner.stl import biped_specs, path_signals, reference_heading
 from shared.limits import LocomotionLimits, load_limits
 
@@ -46,13 +56,14 @@ NEIGHBOUR_RADIUS_M = 4.0
 @dataclass(frozen=True)
 class PlanResult:
     path: np.ndarray  # [T, 2] world frame, the selected candidate
-    samples: np.ndarray  # [C, T, 2] world frame, every candidate (K samples + extra candidates)
+    samples: np.ndarray  # [C, T, 2] world frame, every candidate: K samples, the mode decode, arrival ones
     violation: np.ndarray  # [C] normalised STL violation (selection key 1)
     goal_distance_m: np.ndarray  # [C] endpoint-to-goal distance (selection key 2)
     rho_vel: np.ndarray  # [C] robustness of phi_vel (m/s)
     rho_dtheta: np.ndarray  # [C] robustness of phi_dtheta (rad)
     index: int  # selected candidate
     num_neighbours: int  # neighbours fed to the network
+    rule: str = "mode"  # the selection rule that chose ``index``
 
 
 def _as_history(xy: np.ndarray | Sequence[Sequence[float]], what: str) -> np.ndarray:
@@ -86,7 +97,10 @@ class SocialPlanner:
         max_neighbours: int = 64,
         radius_m: float = NEIGHBOUR_RADIUS_M,
         limits: LocomotionLimits | None = None,
+        selection: str = "mode",
     ) -> None:
+        if selection not in SELECTION_RULES:
+            raise ValueError(f"unknown selection rule {selection!r}; known: {', '.join(SELECTION_RULES)}")
         extra = {"meta.json": ""}
         self.module = torch.jit.load(str(model_path), map_location="cpu", _extra_files=extra)
         self.module.eval()
@@ -100,6 +114,9 @@ class SocialPlanner:
         self.limits = limits or load_limits()
         self.specs = biped_specs(self.limits)
         self.rng = np.random.default_rng(seed)
+        self.selection = selection
+        # the robot's and a person's radius: what "crowd" keeps clear of
+        self.clearance_m = self.limits.robot_radius_m + self.limits.pedestrian_radius_m
 
     def plan(
         self,
@@ -120,20 +137,41 @@ class SocialPlanner:
         neigh_t = torch.from_numpy(neigh[None].astype(np.float32)).reshape(1, n, OBS_LEN, 2)
         mask_t = torch.ones(1, n)
         z = torch.from_numpy(self.sigma * self.rng.standard_normal((1, self.num_samples, self.zdim), np.float32))
+        z = torch.cat([z, torch.zeros(1, 1, self.zdim)], dim=1)  # + the prior's mode (rule "mode")
         with torch.no_grad():
-            cand = self.module(ego_t, neigh_t, mask_t, goal_t, z)[0]  # [K, T, 2]
-        cand = torch.cat([cand, self._arrival_candidates(goal_rel)], dim=0)
+            cand = self.module(ego_t, neigh_t, mask_t, goal_t, z)[0]  # [K + 1, T, 2]
+        arrival = self._arrival_candidates(goal_rel)
+        cand = torch.cat([cand, arrival], dim=0)
         heading0 = reference_heading(ego_t, goal_t).expand(cand.shape[0])
         sig = path_signals(cand, heading0, self.limits.step_time_s)
         rho_v = self.specs.phi_vel.robustness(sig).numpy()
         rho_t = self.specs.phi_dtheta.robustness(sig).numpy()
-        lim = self.limits
-        violation = np.maximum(-rho_v, 0) / lim.v_sag_max_mps + np.maximum(-rho_t, 0) / lim.dtheta_max_rad
+        violation = normalised_violation(rho_v, rho_t, self.limits)
         cand_np = cand.numpy().astype(np.float64)
         dist = np.linalg.norm(cand_np[:, -1] - goal_rel, axis=-1)
-        index = int(np.lexsort((np.arange(len(dist)), dist, np.round(violation, 9)))[0])
+        index = self._select(cand_np, violation, goal_rel, neigh)
         world = cand_np + origin
-        return PlanResult(world[index], world, violation, dist, rho_v, rho_t, index, n)
+        return PlanResult(world[index], world, violation, dist, rho_v, rho_t, index, n, self.selection)
+
+    def _select(self, cand: np.ndarray, violation: np.ndarray, goal_rel: np.ndarray, neigh: np.ndarray) -> int:
+        """The configured rule on one query (a batch of 1); candidate K is the mode decode."""
+        is_mode = np.zeros((1, len(cand)), dtype=bool)
+        is_mode[0, self.num_samples] = True
+        clearance = None
+        if self.selection == "crowd":
+            now, vel = neigh[:, -1], neigh[:, -1] - neigh[:, -2]
+            clearance = crowd_clearance(cand[None], now[None], vel[None], np.ones((1, len(neigh))))
+        return int(
+            select(
+                self.selection,
+                cand[None],
+                violation[None],
+                goal_rel[None],
+                is_mode=is_mode,
+                clearance=clearance,
+                clearance_m=self.clearance_m,
+            )[0]
+        )
 
     def _neighbours(self, crowd: np.ndarray | Sequence[np.ndarray], origin: np.ndarray) -> np.ndarray:
         """``[n, 8, 2]`` ego-centred histories of the people within radius, nearest first, capped."""
@@ -159,9 +197,5 @@ class SocialPlanner:
 
     def _arrival_candidates(self, goal_rel: np.ndarray) -> torch.Tensor:
         """For a goal within one max-speed step: "onto the goal and stay" and "stay"; else none."""
-        reach = self.limits.v_sag_max_mps * self.limits.step_time_s
-        if np.linalg.norm(goal_rel) >= reach:
-            return torch.zeros(0, self.horizon, 2)
-        onto = np.repeat(goal_rel[None], self.horizon, axis=0)
-        stay = np.zeros((self.horizon, 2))
-        return torch.from_numpy(np.stack([onto, stay]).astype(np.float32))
+        paths, valid = arrival_candidates(goal_rel[None], self.limits, self.horizon)
+        return torch.from_numpy(paths[0][valid[0]].astype(np.float32))

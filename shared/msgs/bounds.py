@@ -21,7 +21,7 @@ from google.protobuf.message import Message
 NUM_JOINTS = 20  # robot_model.NUM_JOINTS (tests/shared/test_msgs.py checks they agree)
 MAX_PEOPLE = 1024  # pedestrians in one crowd message (ETH/UCY's busiest frame has < 100)
 MAX_HORIZON = 64  # planner waypoints / MPC horizon points (8 and 9 in use)
-MAX_SAMPLES = 256  # planner candidate paths in one Path (20 in use)
+MAX_SAMPLES = 256  # planner candidate paths in one Path (20-23 in use: samples, mode, arrival)
 NAME = (0, 64)  # service names, sources, schema-like identifiers
 TEXT = (0, 1024)  # human-readable text
 JOINTS = (NUM_JOINTS, NUM_JOINTS)

@@ -63,6 +63,7 @@ def test_goal_stop_stand_then_new_goal_walks_again(tmp_path):
     second = (2.0, 1.5)
     seen = {"stood_at_goal": False, "walked_again": False, "second_reached": False, "fell": False}
     latest: dict[str, msgs.GaitStatus] = {}
+    trace: list[str] = []  # (sim t, x, y, mode) every 2 s: a failure says where the robot went
     lock = threading.Lock()
     bus = None
     try:
@@ -73,6 +74,10 @@ def test_goal_stop_stand_then_new_goal_walks_again(tmp_path):
         def on_gait(g: msgs.GaitStatus) -> None:
             with lock:
                 latest["g"] = g
+                t = g.header.sim_time_s
+                if len(g.com_position_m) == 3 and (not trace or t >= float(trace[-1].split()[0]) + 2.0):
+                    x, y = g.com_position_m[0], g.com_position_m[1]
+                    trace.append(f"{t:.1f} {x:+.2f} {y:+.2f} {msgs.GaitMode.Name(g.mode)} step {g.step_index}")
 
         def on_event(e: msgs.Event) -> None:
             if e.type == msgs.EventType.EVENT_FALL:
@@ -103,7 +108,8 @@ def test_goal_stop_stand_then_new_goal_walks_again(tmp_path):
         if bus is not None:
             bus.close()
         launcher.stop()
-    assert not seen["fell"]
-    assert seen["stood_at_goal"], "never stood at the first goal"
-    assert seen["walked_again"], "did not walk again after a new goal"
-    assert seen["second_reached"], "new goal not reached"
+    where = "; ".join(trace[-40:])
+    assert not seen["fell"], where
+    assert seen["stood_at_goal"], f"never stood at the first goal: {where}"
+    assert seen["walked_again"], f"did not walk again after a new goal: {where}"
+    assert seen["second_reached"], f"new goal not reached: {where}"

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from offline.planner.baselines import constant_velocity, constant_velocity_sampled_feasible, goal_directed
@@ -13,6 +14,7 @@ from offline.planner.evaluate import main as evaluate_main
 from offline.planner.export import export_planner
 from offline.planner.metrics import robustness
 from offline.planner.model import ModelConfig, SocialCVAE
+from services.planner.selection import SELECTION_RULES
 from services.planner.stl import biped_specs
 from shared.limits import load_limits
 from tests.planner.test_model import write_split
@@ -56,10 +58,34 @@ def test_evaluate_cli_writes_tables_and_figure(tmp_path: Path) -> None:
     )
     res = json.loads((tmp_path / "out" / "results.json").read_text())
     methods = res["splits"][0]["methods"]
-    assert {"gt", "cv", "cv_sampled", "goal_cs", "oracle", "nostl", "stl", "safe"} <= set(methods)
+    assert {
+        "gt",
+        "cv",
+        "cv_sampled",
+        "goal_cs",
+        "goal_sampled",
+        "social_force",
+        "oracle",
+        "nostl",
+        "stl",
+        "safe",
+    } <= set(methods)
+    split = res["splits"][0]
+    # the deployed path: every rule for every predictor, none for the references; safe never violates
+    assert set(split["deployed"]) == set(methods) - {"gt", "oracle"}
+    for name, per_rule in split["deployed"].items():
+        assert set(per_rule) == set(SELECTION_RULES), name
+        for d in per_rule.values():
+            assert d["ade"]["lo"] <= d["ade"]["value"] <= d["ade"]["hi"]
+    assert all(d["any_rate"]["value"] == 0.0 for d in split["deployed"]["safe"].values())
+    # a deterministic method's deployed path is its only path
+    assert split["deployed"]["cv"]["mode"]["ade"]["value"] == pytest.approx(methods["cv"]["ade_best"], abs=1e-6)
+    assert set(split["val_rules"]) == {"nostl", "stl", "safe"}
+    assert split["tuning"]["goal_sampled"]["best"]["val_ade_best"] > 0
     assert methods["gt"]["ade_best"] == 0.0
     assert methods["safe"]["vel_rate"] == 0.0 and methods["safe"]["dtheta_rate"] == 0.0
     assert methods["oracle"]["vel_rate"] == 0.0 and methods["oracle"]["dtheta_rate"] == 0.0
     md = (tmp_path / "out" / "results.md").read_text()
     assert "Must-show" in md and "| zara1 |" in md
+    assert "Deployed path vs best-of-20" in md and "chosen on val" in md
     assert (tmp_path / "out" / "fig4a.png").stat().st_size > 10_000

@@ -28,8 +28,10 @@ ROBOT = np.stack([np.arange(8) * 0.3, np.zeros(8)], axis=1)
 def test_step_plans(core: PlannerCore) -> None:
     crowd = [ROBOT + [1.0, 1.0], ROBOT + [-1.0, 2.0]]
     path, samples, scores = core.step(crowd, ROBOT, (6.0, 0.0), now_s=10.0, robot_stamp_s=9.9, crowd_stamp_s=9.9)
-    assert path.shape == (8, 2) and samples.shape == (20, 8, 2) and scores.fallback == ""
-    assert scores.num_neighbours == 2 and not scores.crowd_stale and scores.selected >= 0
+    # 20 samples + the mode decode (the goal is too far for the arrival candidates)
+    assert path.shape == (8, 2) and samples.shape == (21, 8, 2) and scores.fallback == ""
+    assert scores.num_neighbours == 2 and not scores.crowd_stale and 0 <= scores.selected < 21
+    np.testing.assert_allclose(path, samples[scores.selected])
 
 
 def test_stale_robot_holds_last_position(core: PlannerCore) -> None:

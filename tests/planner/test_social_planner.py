@@ -43,7 +43,16 @@ def check_valid(res, planner: SocialPlanner) -> None:
     np.testing.assert_array_equal(res.path, res.samples[res.index])
     assert res.violation[res.index] == res.violation.min()
     best = np.flatnonzero(np.isclose(res.violation, res.violation.min(), atol=1e-9))
-    assert res.goal_distance_m[res.index] == pytest.approx(res.goal_distance_m[best].min())
+    if planner.selection == "goal":
+        assert res.goal_distance_m[res.index] == pytest.approx(res.goal_distance_m[best].min())
+        return
+    assert planner.selection == "mode"
+    mode = planner.num_samples  # the z = 0 decode follows the K samples
+    if mode in best:
+        assert res.index == mode
+    else:  # the medoid of the least-violating candidates, by brute force
+        spread = [np.mean([np.linalg.norm(res.samples[i] - res.samples[j], axis=1).mean() for j in best]) for i in best]
+        assert res.index == best[int(np.argmin(spread))]
 
 
 @pytest.mark.parametrize("decoder", ["free", "safe"])
