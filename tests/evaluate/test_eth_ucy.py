@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from shared.service import overrides_from
 from tools.demo.episode import EpisodeSpec, build_launch
 from tools.evaluate import __main__ as evaluate
 from tools.evaluate.eth_ucy import dataset_scenes, episode_spec, substitution_episodes, time_limit_s
-from tools.evaluate.report import closest_pair, collision_onsets, eth_ucy_report
+from tools.evaluate.report import closest_pair, eth_ucy_report, rescore
 
 WALKER = 7  # the only eligible person: 20 annotations, 0.5 m per step along +x then +y
 
@@ -128,7 +129,7 @@ def test_report_tables_and_the_plotted_pair() -> None:
     rows += [row("stl", "eth", 1, False, 0.4), row("nostl", "eth", 1, True, 0.5)]
     rows += [row("stl", "hotel", 0, True, 2.0)]  # no nostl row: not a pair
     text = eth_ucy_report(rows)
-    assert "| stl | **ALL** | 3 |" in text and "| nostl | eth | 2 | 100.0 |" in text
+    assert "| stl | **ALL** | 3 | 66.7 [" in text and "| nostl | eth | 2 | 100.0 [100.0, 100.0] (>= 0.0) |" in text
     episode_rows = [ln for ln in text.splitlines() if ln.startswith("| eth |") or ln.startswith("| hotel |")]
     assert len(episode_rows) == 5
     by_key: dict = {}
@@ -137,16 +138,20 @@ def test_report_tables_and_the_plotted_pair() -> None:
     assert closest_pair(by_key) == ("eth", 0)  # both planners succeeded there
 
 
-def test_contact_onsets_say_who_closed_the_gap(tmp_path: Path) -> None:
+def test_contacts_in_the_report_say_who_closed_the_gap(tmp_path: Path) -> None:
     t = np.arange(0.0, 5.0, 0.1)
     robot = np.column_stack([t, 0.1 * t, np.zeros_like(t)])  # creeping +x at 0.1 m/s
     ped = np.column_stack([np.full_like(t, 5), t, 4.0 - 1.0 * t, np.zeros_like(t)])  # walks into it at 1 m/s
-    np.savez(tmp_path / "trace.npz", robot=robot, people=ped)
-    (onset,) = collision_onsets({"log_dir": str(tmp_path)}, contact_m=0.55)
-    assert onset["ped_id"] == 5 and 3.0 < onset["t_s"] < 3.4
-    assert math.isclose(onset["pedestrian_closing_mps"], 1.0, abs_tol=1e-6)
-    assert math.isclose(onset["robot_closing_mps"], 0.1, abs_tol=1e-6) and onset["robot_speed_mps"] < 0.2
-    assert collision_onsets({"log_dir": str(tmp_path / "none")}) == []
+    (tmp_path / "ep").mkdir()
+    np.savez(tmp_path / "ep" / "trace.npz", robot=robot, people=ped, step_cmds=np.zeros((0, 3)))
+    row = {"planner": "stl", "scenario": "eth", "seed": 0, "ped_id": 2, "goal_reached": True, "collisions": 1}
+    (tmp_path / "results.jsonl").write_text(json.dumps(row | {"log_dir": str(tmp_path / "ep")}) + "\n")
+    ((new,), _) = rescore(tmp_path)
+    (c,) = new["contacts"]
+    assert c["ped_id"] == 5 and 3.0 < c["t_start_s"] < 3.4 and c["cause"] == "person"
+    assert c["person_share_m"] > 0.9 and c["robot_share_m"] < 0.11 and new["success_no_fault"]
+    text = (tmp_path / "eth_ucy.md").read_text()  # a substitution run: its table is rewritten
+    assert "1, 0 robot-caused and 1 person-caused" in text
 
 
 def test_demo_replace_ped_builds_the_same_substitution(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

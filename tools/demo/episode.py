@@ -10,7 +10,11 @@ Metric definitions (README "Evaluation metrics"):
 - goal reached: robot base within the goal tolerance (planar distance);
 - collision: robot-pedestrian centre distance below robot + pedestrian radius;
 - fall: the sim's fall event (pelvis below 0.6 m or a non-foot contact);
-- success: goal reached, no fall, no collision, within the time limit.
+- success: goal reached, no fall, no collision, within the time limit;
+- contacts: collision events from the tracks, each robot- or person-caused
+  (tools/evaluate/contacts.py: who closed the distance in the second before);
+- success_no_fault: goal reached, no fall, no robot-caused contact (a replayed person walking
+  into the robot is not the navigation's failure).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from shared import msgs, topics
 from shared.limits import load_limits
 from shared.transport import ENV_ROUTER, Bus
 from shared.transport import free_loopback_port as free_port
+from tools.evaluate.contacts import contact_fields, find_contacts, no_fault_success
 from tools.launch.launcher import Launcher
 from tools.launch.spec import LaunchSpec, load_launch
 
@@ -72,6 +77,9 @@ class EpisodeSpec:
     controller: str = ""
     #: sim <-> WBC over the low-level link (UDP, shared/lowlevel.py) as in stack.toml; False = Zenoh
     link: bool = True
+    #: config overrides per service, ``(service, "key=value")``, each appended to that service's
+    #: args as ``--set key=value`` (after the episode's own, so they win), e.g. the MPC bound arms
+    overrides: tuple[tuple[str, str], ...] = ()
 
     def substituting(self, sub: Substitution) -> EpisodeSpec:
         """This spec with Digit in ``sub``'s pedestrian's place (paper Sec. IV-C): their start
@@ -125,6 +133,13 @@ class EpisodeResult:
     max_com_speed_mps: float = 0.0
     torque_saturation: float = 0.0
     infeasible_plans: int = 0
+    mean_cmd_velocity_mps: float | None = None  # mean commanded touchdown velocity (StepCommand)
+    #: contact events (tools/evaluate/contacts.py Contact.as_dict), and how many each side caused;
+    #: ``collisions`` / ``success`` stay as they were, for comparability with earlier runs
+    contacts: list = dataclasses.field(default_factory=list)
+    contacts_robot_caused: int = 0
+    contacts_person_caused: int = 0
+    success_no_fault: bool = False
     loop: dict = dataclasses.field(default_factory=dict)  # service -> runtime/period stats (us)
     #: CPU share per process (vCPU = CPU seconds / wall seconds) from the first robot pose to the end;
     #: "launcher" is the process running the episode (launcher + monitor), "total" their sum
@@ -141,6 +156,10 @@ class EpisodeResult:
 def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float, float], tol: float) -> LaunchSpec:
     """The shipped stack.toml with this episode's options applied."""
     base = load_launch(STACK_FILE)
+    names = {s.name for s in base.service}
+    bad = sorted({svc for svc, _ in spec.overrides if svc not in names or svc == "router"})
+    if bad or any("=" not in kv for _, kv in spec.overrides):
+        raise ValueError(f"EpisodeSpec.overrides: expected (service, 'key=value') with a service of {STACK_FILE.name}")
     endpoint = f"tcp/127.0.0.1:{port}"
     services = []
     for s in base.service:
@@ -195,6 +214,9 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
             args = ["--set", f'model_path="{spec.model_path()}"', "--set", f"seed={spec.seed}"]
         elif s.name == "goal":
             args = ["serve", "--x", str(goal[0]), "--y", str(goal[1]), "--tolerance", str(tol)]
+        for svc, kv in spec.overrides:
+            if svc == s.name:
+                args += ["--set", kv]
         services.append(dataclasses.replace(s, args=args))
     if spec.start_sim_last:
         # lockstep: the sim waits for its controller; real time: the WBC must already listen when
@@ -322,6 +344,7 @@ class EpisodeMonitor:
             dth = np.abs([d for _, _, d in self.step_cmds])
             r.mean_abs_heading_change_rad = float(dth.mean())
             r.max_abs_heading_change_rad = float(dth.max())
+            r.mean_cmd_velocity_mps = float(np.mean([v for _, v, _ in self.step_cmds]))
         if self.com_speed:
             v = np.asarray([v for _, v in self.com_speed])
             r.mean_com_speed_mps = float(v.mean())
@@ -348,6 +371,11 @@ class EpisodeMonitor:
                     "window": lat.window,
                 }
         r.success = r.goal_reached and r.falls == 0 and r.collisions == 0
+        if self.robot_xy:
+            robot = np.asarray(self.robot_xy, dtype=float)
+            for key, value in contact_fields(find_contacts(robot, self.people, self.collide_m)).items():
+                setattr(r, key, value)
+        r.success_no_fault = no_fault_success(vars(r))
         r.degradation = degradation_report(self.diag)
         return r
 

@@ -4,6 +4,7 @@
                                 [--seeds 5] [--workers 2] [--time-limit 60] [--out logs/eval-...]
     python -m tools.evaluate --dataset $ETH_UCY [--splits eth,hotel,...]
                                 [--episodes 2] [--planners stl,nostl] [--workers 2] [--time-limit 60]
+    ... [--mpc-bounds conservative,relaxed]
 
 Every (scenario, seed) runs once per planner, so the planners face the same episodes.
 Episodes run in parallel worker processes (each one launches its own stack on its own
@@ -16,6 +17,12 @@ Digit replaces one pedestrian of a test recording (start and goal from that pers
 the person removed from the replay), ``--episodes`` people per split, each episode once per
 planner; ``--time-limit`` caps the per-episode limit. Writes ``results.jsonl``, ``eth_ucy.md``
 and ``fig4cd_eth_ucy.png``.
+
+``--mpc-bounds``: MPC bound arms of the paper's Remark 1 (tools/evaluate/arms.py; default
+``conservative`` alone, the shipped MPC config). Every (episode, planner) runs once per arm; rows
+carry ``mpc_bounds``, the tables group by planner x bounds, and with more than one arm the run also
+writes ``remark1.md`` and ``remark1.png``. Every table cell is ``value [95 % CI]`` (bootstrap over
+episodes); ``python -m tools.evaluate.report --rescore DIR`` re-tables an older run from its traces.
 """
 
 from __future__ import annotations
@@ -35,8 +42,9 @@ from tqdm import tqdm
 
 from services.sim.scenario import list_scenarios
 from tools.demo.episode import EpisodeSpec
+from tools.evaluate.arms import CONSERVATIVE, arm_overrides, parse_arms
 from tools.evaluate.eth_ucy import episode_spec, substitution_episodes
-from tools.evaluate.report import closest_pair, eth_ucy_report, summary_table, write_figures
+from tools.evaluate.report import closest_pair, write_figures, write_tables
 from tools.evaluate.runner import run_job, worker_init
 
 
@@ -73,9 +81,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--splits", default="", help="with --dataset: comma-separated splits (default all five)")
     ap.add_argument("--seed", type=int, default=0, help="with --dataset: seed of the choice of people")
+    ap.add_argument(
+        "--mpc-bounds",
+        default=CONSERVATIVE,
+        help="comma-separated MPC bound arms (conservative, relaxed): each episode and planner once per arm",
+    )
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     planners = [p for p in args.planners.split(",") if p]
+    try:
+        arms = parse_arms(args.mpc_bounds)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out = args.out or Path("logs") / f"eval-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.dataset:
         try:
@@ -96,19 +114,25 @@ def main(argv: list[str] | None = None) -> int:
         jobs = []
         for ep in episodes:
             for planner in planners:
-                split = args.planner_split or (ep.split if root else "zara1")
-                spec = episode_spec(ep, planner, split, wall_timeout_s=max(300.0, 10.0 * ep.time_limit_s))
-                if not spec.model_path().is_file():
-                    print(f"error: planner model not found: {spec.model_path()}", file=sys.stderr)
-                    return 2
-                jobs.append((spec, str(out / f"{ep.name}-{planner}"), ep.meta()))
+                for arm in arms:
+                    split = args.planner_split or (ep.split if root else "zara1")
+                    spec = episode_spec(
+                        ep,
+                        planner,
+                        split,
+                        wall_timeout_s=max(300.0, 10.0 * ep.time_limit_s),
+                        overrides=arm_overrides(arm),
+                    )
+                    if not spec.model_path().is_file():
+                        print(f"error: planner model not found: {spec.model_path()}", file=sys.stderr)
+                        return 2
+                    jobs.append((spec, str(out / f"{ep.name}-{planner}{_arm_suffix(arm)}"), ep.meta() | _arm_meta(arm)))
         out.mkdir(parents=True, exist_ok=True)
         results = _run(jobs, out, args.workers)
-        text = eth_ucy_report(results)
-        (out / "eth_ucy.md").write_text(text)
+        text, tables = write_tables(out, results, dataset=True)
         figs = write_figures(out, results, name="fig4cd_eth_ucy.png", choose=closest_pair)
         print(text)
-        print(f"results: {out / 'results.jsonl'}; figures: {', '.join(str(f) for f in figs)}")
+        print(f"results: {out / 'results.jsonl'}; tables and figures: {', '.join(str(f) for f in tables + figs)}")
         return _exit_code()
     scenarios = [s for s in args.scenarios.split(",") if s]
     unknown = [s for s in scenarios if s not in list_scenarios() and not Path(s).is_file()]
@@ -119,26 +143,38 @@ def main(argv: list[str] | None = None) -> int:
     for scen in scenarios:
         for seed in range(args.seeds):
             for planner in planners:
-                spec = EpisodeSpec(
-                    scenario=scen,
-                    planner=planner,
-                    planner_split=args.planner_split or "zara1",
-                    mode="lockstep",
-                    time_limit_s=args.time_limit,
-                    seed=seed,
-                )
-                if not spec.model_path().is_file():
-                    print(f"error: planner model not found: {spec.model_path()}", file=sys.stderr)
-                    return 2
-                jobs.append((spec, str(out / f"{Path(scen).stem}-{planner}-s{seed}")))
+                for arm in arms:
+                    spec = EpisodeSpec(
+                        scenario=scen,
+                        planner=planner,
+                        planner_split=args.planner_split or "zara1",
+                        mode="lockstep",
+                        time_limit_s=args.time_limit,
+                        seed=seed,
+                        overrides=arm_overrides(arm),
+                    )
+                    if not spec.model_path().is_file():
+                        print(f"error: planner model not found: {spec.model_path()}", file=sys.stderr)
+                        return 2
+                    name = f"{Path(scen).stem}-{planner}-s{seed}{_arm_suffix(arm)}"
+                    # scenario and seed too: a row of an episode that broke still lands in its group
+                    jobs.append((spec, str(out / name), {"scenario": scen, "seed": seed, **_arm_meta(arm)}))
     out.mkdir(parents=True, exist_ok=True)
     results = _run(jobs, out, args.workers)
-    table = summary_table(results)
-    (out / "summary.md").write_text(table)
+    table, tables = write_tables(out, results, dataset=False)
     figs = write_figures(out, results)
     print(table)
-    print(f"results: {out / 'results.jsonl'}; figures: {', '.join(str(f) for f in figs)}")
+    print(f"results: {out / 'results.jsonl'}; tables and figures: {', '.join(str(f) for f in tables + figs)}")
     return _exit_code()
+
+
+def _arm_suffix(arm: str) -> str:
+    """Episode folder suffix: none for the shipped bounds (folders named as before), else the arm."""
+    return "" if arm == CONSERVATIVE else f"-{arm}"
+
+
+def _arm_meta(arm: str) -> dict:
+    return {"mpc_bounds": arm}
 
 
 _signalled: list[int] = []  # the signal that stopped the evaluation, if one did

@@ -1,9 +1,25 @@
-"""Tables and figures for the scenario evaluation."""
+"""Tables and figures for the scenario evaluation, the ETH/UCY substitution and Remark 1.
+
+Every rate and mean in a table is ``value [95 % CI]``: a percentile bootstrap over episodes
+(offline/stats.py, 2000 resamples). Rows are grouped by planner (x MPC bound arm when more than
+one arm ran) and scenario / split.
+
+    python -m tools.evaluate.report --rescore DIR
+
+re-tables an existing evaluation folder: contacts (tools/evaluate/contacts.py) and the
+``success_no_fault`` verdict are recomputed from each episode's ``trace.npz``, the rows written to
+``DIR/results_rescored.jsonl`` (``results.jsonl`` is left as recorded) and the tables rewritten.
+"""
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+import json
 import math
+import sys
 from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import matplotlib
@@ -12,92 +28,206 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-COLUMNS = [
-    ("episodes", "n"),
-    ("success", "success %"),
-    ("collisions", "collision %"),
-    ("falls", "fall %"),
-    ("time_to_goal_s", "time to goal (s)"),
-    ("path_length_ratio", "path ratio"),
-    ("min_distance_m", "min dist (m)"),
-    ("time_in_personal_space_s", "personal space (s)"),
-    ("mean_abs_heading_change_rad", "mean abs dtheta (deg)"),
-    ("max_abs_heading_change_rad", "max abs dtheta (deg)"),
-    ("mean_com_speed_mps", "mean CoM v (m/s)"),
-    ("max_com_speed_mps", "max CoM v (m/s)"),
-    ("torque_saturation", "torque sat %"),
-]
+from offline.stats import N_BOOT, Estimate, bootstrap_mean, bootstrap_rate, fmt_ci  # noqa: E402
+from tools.evaluate.arms import ARMS, CONSERVATIVE, arm_config, describe  # noqa: E402
+from tools.evaluate.contacts import ROBOT, rescore_row  # noqa: E402
 
 
-def _mean(vals: list) -> float | None:
-    v = [x for x in vals if x is not None and not (isinstance(x, float) and math.isnan(x)) and x != math.inf]
-    return float(np.mean(v)) if v else None
+@dataclasses.dataclass(frozen=True)
+class Metric:
+    key: str
+    label: str
+    get: Callable[[dict], float | bool | None]  # the episode's value (None: not known for it)
+    rate: bool = False  # a share of episodes (shown in %)
+    scale: float = 1.0
+    digits: int = 2
 
 
-def _fmt(v: float | None, scale: float = 1.0, digits: int = 2) -> str:
-    return "-" if v is None else f"{v * scale:.{digits}f}"
+def _field(key: str) -> Callable[[dict], float | None]:
+    return lambda r: r.get(key)
+
+
+def _count_positive(key: str, default: int | None = 0) -> Callable[[dict], bool | None]:
+    """Episode had >= 1 of ``key`` (None where the row lacks the field and ``default`` is None)."""
+
+    def get(r: dict) -> bool | None:
+        v = r.get(key, default)
+        return None if v is None else v > 0
+
+    return get
+
+
+def _known_bool(key: str) -> Callable[[dict], bool | None]:
+    """The verdict where the row has it; a broken episode failed (as for ``success``); else unknown."""
+
+    def get(r: dict) -> bool | None:
+        if r.get(key) is not None:
+            return bool(r[key])
+        return False if r.get("error") else None
+
+    return get
+
+
+DEG = 180.0 / math.pi
+
+
+def _rate(key: str, label: str, get: Callable[[dict], bool | None]) -> Metric:
+    return Metric(key, label, get, rate=True, scale=100.0, digits=1)
+
+
+def _mean(key: str, label: str, scale: float = 1.0, digits: int = 2) -> Metric:
+    return Metric(key, label, _field(key), scale=scale, digits=digits)
+
+
+METRICS = {
+    m.key: m
+    for m in (
+        _rate("success", "success %", lambda r: bool(r.get("success"))),
+        # rows from before the contact classifier have no verdict: left out, not counted as failures
+        _rate("success_no_fault", "success, no fault %", _known_bool("success_no_fault")),
+        _rate("collisions", "collision %", _count_positive("collisions")),
+        _rate("contacts_robot_caused", "robot-caused contact %", _count_positive("contacts_robot_caused", None)),
+        _rate("contacts_person_caused", "person-caused contact %", _count_positive("contacts_person_caused", None)),
+        _rate("falls", "fall %", _count_positive("falls")),
+        _mean("time_to_goal_s", "time to goal (s)", digits=1),
+        _mean("path_length_ratio", "path ratio"),
+        _mean("min_distance_m", "min dist (m)"),
+        _mean("time_in_personal_space_s", "personal space (s)"),
+        _mean("mean_abs_heading_change_rad", "mean abs dtheta (deg)", DEG, 1),
+        _mean("max_abs_heading_change_rad", "max abs dtheta (deg)", DEG, 1),
+        _mean("mean_cmd_velocity_mps", "mean cmd v (m/s)"),
+        _mean("mean_com_speed_mps", "mean CoM v (m/s)"),
+        _mean("max_com_speed_mps", "max CoM v (m/s)"),
+        _mean("torque_saturation", "torque sat %", 100.0, 1),
+    )
+}
+#: the main table: outcomes and safety; the second: how the robot moved
+OUTCOME_COLUMNS = (
+    "success",
+    "success_no_fault",
+    "collisions",
+    "contacts_robot_caused",
+    "contacts_person_caused",
+    "falls",
+    "time_to_goal_s",
+    "min_distance_m",
+    "mean_com_speed_mps",
+)
+MOTION_COLUMNS = (
+    "path_length_ratio",
+    "time_in_personal_space_s",
+    "mean_abs_heading_change_rad",
+    "max_abs_heading_change_rad",
+    "mean_cmd_velocity_mps",
+    "max_com_speed_mps",
+    "torque_saturation",
+)
+REMARK1_COLUMNS = (
+    "success",
+    "success_no_fault",
+    "falls",
+    "collisions",
+    "contacts_robot_caused",
+    "mean_abs_heading_change_rad",
+    "max_abs_heading_change_rad",
+    "mean_cmd_velocity_mps",
+    "mean_com_speed_mps",
+    "time_to_goal_s",
+)
+
+CI_NOTE = (
+    f"Cells: value [95 % CI], a percentile bootstrap over the group's episodes ({N_BOOT} resamples, "
+    "offline/stats.py); rates in % of episodes; a rate seen in none (all) of n episodes adds the "
+    "rule-of-three bound 3/n in parentheses. Means are over the episodes that have the value (time "
+    "to goal: those that reached the goal)."
+)
+CONTACT_NOTE = (
+    "Collision: centre distance < robot + pedestrian radius (the sim's count, as before). Robot- / "
+    "person-caused contact: episodes with >= 1 contact of that cause (tools/evaluate/contacts.py: who "
+    "closed the distance in the 1 s before the contact); success, no fault: goal reached, no fall, no "
+    "robot-caused contact. '-': runs recorded before contacts were classified (`--rescore` them)."
+)
+
+
+def bounds_of(row: dict) -> str:
+    """The row's MPC bound arm (runs from before the arms: the shipped config)."""
+    return row.get("mpc_bounds") or CONSERVATIVE
+
+
+def _clean(v: float | bool | None) -> float | None:
+    """Finite numbers only: inf (no pedestrian seen) and NaN are no sample."""
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def estimate(rows: Iterable[dict], metric: Metric) -> Estimate:
+    """The metric over episodes with its bootstrap interval (in the metric's own unit, unscaled)."""
+    vals = [_clean(metric.get(r)) for r in rows]
+    vals = [v for v in vals if v is not None]
+    return bootstrap_rate(vals) if metric.rate else bootstrap_mean(vals)
+
+
+def cell(rows: list[dict], key: str) -> str:
+    m = METRICS[key]
+    return fmt_ci(estimate(rows, m), scale=m.scale, digits=m.digits, rate=m.rate)
 
 
 def aggregate(rows: list[dict]) -> dict[str, float | None]:
-    n = len(rows)
-    out: dict[str, float | None] = {"episodes": n}
-    out["success"] = 100.0 * sum(bool(r.get("success")) for r in rows) / max(n, 1)
-    out["collisions"] = 100.0 * sum(r.get("collisions", 0) > 0 for r in rows) / max(n, 1)
-    out["falls"] = 100.0 * sum(r.get("falls", 0) > 0 for r in rows) / max(n, 1)
-    for key in (
-        "time_to_goal_s",
-        "path_length_ratio",
-        "min_distance_m",
-        "time_in_personal_space_s",
-        "mean_com_speed_mps",
-        "max_com_speed_mps",
-    ):
-        out[key] = _mean([r.get(key) for r in rows])
-    for key in ("mean_abs_heading_change_rad", "max_abs_heading_change_rad"):
-        m = _mean([r.get(key) for r in rows])
-        out[key] = None if m is None else math.degrees(m)
-    sat = _mean([r.get("torque_saturation") for r in rows])
-    out["torque_saturation"] = None if sat is None else 100.0 * sat
+    """Point values of every metric (rates in %, heading changes in degrees), without intervals."""
+    out: dict[str, float | None] = {"episodes": len(rows)}
+    for key, m in METRICS.items():
+        e = estimate(rows, m)
+        out[key] = e.value * m.scale if e.n else None
     return out
 
 
-def summary_table(results: list[dict], group_label: str = "scenario") -> str:
-    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+def _group_rows(results: list[dict], by_scenario: bool) -> dict[tuple, list[dict]]:
+    """(planner, bounds[, scenario]) -> rows; bounds only when several arms ran, plus ALL per planner."""
+    multi = len({bounds_of(r) for r in results}) > 1
+    groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in results:
-        groups[(r.get("planner", "?"), r.get("scenario", "?"))].append(r)
-        groups[(r.get("planner", "?"), "ALL")].append(r)
-    head = f"| planner | {group_label} | " + " | ".join(label for _, label in COLUMNS) + " |"
-    sep = "|" + "---|" * (len(COLUMNS) + 2)
-    lines = [head, sep]
-    for planner, scen in sorted(groups, key=lambda k: (k[0], k[1] == "ALL", k[1])):
-        agg = aggregate(groups[(planner, scen)])
-        cells = []
-        for key, _ in COLUMNS:
-            v = agg[key]
-            cells.append(
-                str(int(v))
-                if key == "episodes"
-                else _fmt(
-                    v,
-                    digits=1
-                    if key
-                    in (
-                        "success",
-                        "collisions",
-                        "falls",
-                        "torque_saturation",
-                        "mean_abs_heading_change_rad",
-                        "max_abs_heading_change_rad",
-                    )
-                    else 2,
-                )
-            )
-        name = f"**{scen}**" if scen == "ALL" else scen
-        lines.append(f"| {planner} | {name} | " + " | ".join(cells) + " |")
+        head = (r.get("planner", "?"),) + ((bounds_of(r),) if multi else ())
+        if by_scenario:
+            groups[(*head, r.get("scenario", "?"))].append(r)
+            groups[(*head, "ALL")].append(r)
+        else:
+            groups[head].append(r)
+    return dict(sorted(groups.items(), key=lambda kv: (kv[0][:-1], kv[0][-1] == "ALL", kv[0][-1])))
+
+
+def _table(groups: dict[tuple, list[dict]], key_labels: list[str], columns: Iterable[str]) -> list[str]:
+    columns = list(columns)
+    head = "| " + " | ".join([*key_labels, "n", *(METRICS[c].label for c in columns)]) + " |"
+    lines = [head, "|" + "---|" * (len(key_labels) + 1 + len(columns))]
+    for key, rows in groups.items():
+        names = [f"**{k}**" if k == "ALL" else str(k) for k in key]
+        cells = [cell(rows, c) for c in columns]
+        lines.append("| " + " | ".join([*names, str(len(rows)), *cells]) + " |")
+    return lines
+
+
+def summary_table(results: list[dict], group_label: str = "scenario") -> str:
+    """The outcome table and the motion table (rows: planner [x bounds] x scenario, and ALL)."""
+    groups = _group_rows(results, by_scenario=True)
+    multi = len({bounds_of(r) for r in results}) > 1
+    keys = ["planner", *(["MPC bounds"] if multi else []), group_label]
+    lines = [CI_NOTE, "", CONTACT_NOTE, "", "### Outcomes", ""]
+    lines += _table(groups, keys, OUTCOME_COLUMNS)
+    lines += ["", "### Motion", ""]
+    lines += _table(groups, keys, MOTION_COLUMNS)
     reasons = Counter(r.get("end_reason") or "unknown" for r in results)
     if reasons:
         lines.append("")
         lines.append("Episodes ended by: " + ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())))
+    grazes = sum(bool(r.get("collisions")) and r.get("contacts") == [] for r in results)
+    if grazes:
+        lines.append("")
+        lines.append(
+            f"{grazes} episode(s) with a sim collision (1 kHz) but no contact in the recorded tracks: a graze "
+            "at the threshold, classified neither way (so no fault for 'success, no fault')."
+        )
     errors = [r for r in results if r.get("error")]
     if errors:
         lines.append("")
@@ -120,15 +250,36 @@ def closest_pair(pairs: dict[tuple, dict[str, dict]]) -> tuple | None:
     return min(full, key=rank) if full else None
 
 
+def _arm_label(results: list[dict]) -> Callable[[dict], str]:
+    """A row's legend label: its planner, with the bound arm when several arms ran."""
+    multi = len({bounds_of(r) for r in results}) > 1
+    return lambda r: f"{r.get('planner')}/{bounds_of(r)}" if multi else str(r.get("planner"))
+
+
+def _trace_path(row: dict, base: Path | None = None) -> Path:
+    """The episode's trace.npz; a folder that moved since the run is found by its name under ``base``."""
+    log_dir = Path(row.get("log_dir") or "")
+    trace = log_dir / "trace.npz"
+    if not trace.is_file() and base is not None and row.get("log_dir"):
+        trace = base / log_dir.name / "trace.npz"
+    return trace
+
+
+def _by_episode(results: list[dict]) -> dict[tuple, dict[str, dict]]:
+    label = _arm_label(results)
+    by_key: dict[tuple, dict[str, dict]] = defaultdict(dict)
+    for r in results:
+        if r.get("log_dir"):
+            by_key[(r.get("scenario"), r.get("seed"))][label(r)] = r
+    return by_key
+
+
 def write_figures(out: Path, results: list[dict], name: str = "fig4cd.png", choose=None) -> list[Path]:
-    """Fig. 4c/d style: for one scenario/seed, CoM path and commands over time, per planner.
+    """Fig. 4c/d style: for one scenario/seed, CoM path and commands over time, per planner (x arm).
 
     ``choose(pairs)`` picks the (scenario, seed) key to plot (default: the first in order).
     """
-    by_key: dict[tuple[str, int], dict[str, dict]] = defaultdict(dict)
-    for r in results:
-        if r.get("log_dir"):
-            by_key[(r.get("scenario"), r.get("seed"))][r.get("planner")] = r
+    by_key = _by_episode(results)
     keys = sorted(by_key, key=lambda k: (str(k[0]), k[1]))
     if choose is not None and by_key:
         pick = choose(by_key)
@@ -138,7 +289,7 @@ def write_figures(out: Path, results: list[dict], name: str = "fig4cd.png", choo
         per_planner = by_key[(scen, seed)]
         fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
         for planner, r in sorted(per_planner.items()):
-            trace = Path(r["log_dir"]) / "trace.npz"
+            trace = _trace_path(r, out)
             if not trace.is_file():
                 continue
             t = np.load(trace)
@@ -179,95 +330,187 @@ def write_figures(out: Path, results: list[dict], name: str = "fig4cd.png", choo
     return paths
 
 
-EPISODE_COLUMNS = (
-    "| split | scene | ped | planner | success | goal | collisions | falls | time to goal (s) "
-    "| person's time (s) | limit (s) | path ratio | min dist (m) | personal space (s) | error |"
-)
+def _episode_header(multi: bool) -> list[str]:
+    cols = ["split", "scene", "ped", "planner", *(["MPC bounds"] if multi else []), "success", "no-fault success"]
+    cols += ["goal", "collisions", "robot-caused", "person-caused", "falls", "time to goal (s)", "person's time (s)"]
+    cols += ["limit (s)", "path ratio", "min dist (m)", "personal space (s)", "error"]
+    return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+
+
+def _contacts_paragraph(results: list[dict]) -> list[str]:
+    events = [c for r in results for c in (r.get("contacts") or [])]
+    if not events:
+        return []
+    robot = [c for c in events if c["cause"] == ROBOT]
+    r_speed = float(np.median([c["robot_speed_mps"] for c in events]))
+    p_speed = float(np.median([c["person_speed_mps"] for c in events]))
+    return [
+        f"Contacts (centre distance entering < robot + pedestrian radius, from the episode tracks): "
+        f"{len(events)}, {len(robot)} robot-caused and {len(events) - len(robot)} person-caused (who closed "
+        f"more of the distance in the 1 s before; median speeds then: robot {r_speed:.2f} m/s, person "
+        f"{p_speed:.2f} m/s). Replayed people do not react to the robot.",
+        "",
+    ]
 
 
 def eth_ucy_report(results: list[dict]) -> str:
-    """ETH/UCY substitution episodes: the aggregate table (per planner and split) and one row per episode."""
-    lines = [
-        "## Aggregate (per planner and split)",
-        "",
-        summary_table(results, group_label="split").rstrip("\n"),
-        "",
-        "## Episodes",
-        "",
-        EPISODE_COLUMNS,
-        "|" + "---|" * (EPISODE_COLUMNS.count("|") - 1),
-    ]
+    """ETH/UCY substitution episodes: the aggregate tables (per planner [x bounds] and split), one row per episode."""
+    multi = len({bounds_of(r) for r in results}) > 1
+    lines = ["## Aggregate (per planner and split)", "", *_contacts_paragraph(results)]
+    lines += [summary_table(results, group_label="split").rstrip("\n"), "", "## Episodes", "", *_episode_header(multi)]
 
     def num(v, digits=2):
         return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}f}"
 
-    onsets = [o for r in results for o in collision_onsets(r)]
-    if onsets:
-        by_ped = sum(o["pedestrian_closing_mps"] > o["robot_closing_mps"] for o in onsets)
-        standing = sum(o["robot_speed_mps"] < 0.2 for o in onsets)
-        lines[4:4] = [
-            f"Contacts (centre distance entering < robot + pedestrian radius, from the episode traces): "
-            f"{len(onsets)}; at {by_ped} of them the replayed pedestrian closed the gap faster than the robot "
-            f"(closing speed along the line between them), at {standing} the robot moved < 0.2 m/s. "
-            f"Replayed people do not react to the robot.",
-            "",
-        ]
+    def yes(v):
+        return "-" if v is None else ("yes" if v else "no")
 
-    order = sorted(results, key=lambda r: (str(r.get("scenario")), r.get("seed", 0), str(r.get("planner"))))
+    order = sorted(
+        results, key=lambda r: (str(r.get("scenario")), r.get("seed", 0), str(r.get("planner")), bounds_of(r))
+    )
     for r in order:
         err = (r.get("error") or "").replace("|", "/")[:60]
-        lines.append(
-            f"| {r.get('scenario', '?')} | {r.get('scene', '?')} | {r.get('ped_id', '?')} | {r.get('planner', '?')} "
-            f"| {'yes' if r.get('success') else 'no'} | {'yes' if r.get('goal_reached') else 'no'} "
-            f"| {r.get('collisions', 0)} | {r.get('falls', 0)} | {num(r.get('time_to_goal_s'), 1)} "
-            f"| {num(r.get('gt_duration_s'), 1)} | {num(r.get('time_limit_s'), 1)} | {num(r.get('path_length_ratio'))} "
-            f"| {num(r.get('min_distance_m'))} | {num(r.get('time_in_personal_space_s'), 1)} | {err} |"
-        )
+        cells = [r.get("scenario", "?"), r.get("scene", "?"), r.get("ped_id", "?"), r.get("planner", "?")]
+        cells += [bounds_of(r)] if multi else []
+        cells += [yes(bool(r.get("success"))), yes(r.get("success_no_fault")), yes(bool(r.get("goal_reached")))]
+        cells += [r.get("collisions", 0), r.get("contacts_robot_caused", "-"), r.get("contacts_person_caused", "-")]
+        cells += [r.get("falls", 0), num(r.get("time_to_goal_s"), 1), num(r.get("gt_duration_s"), 1)]
+        cells += [num(r.get("time_limit_s"), 1), num(r.get("path_length_ratio")), num(r.get("min_distance_m"))]
+        cells += [num(r.get("time_in_personal_space_s"), 1), err]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def collision_onsets(row: dict, contact_m: float | None = None) -> list[dict]:
-    """Each time a pedestrian comes within ``contact_m`` (robot + pedestrian radius) of the robot.
+def remark1_report(results: list[dict]) -> str:
+    """Remark 1: the planners under each MPC bound arm, over all episodes (no split by scenario)."""
+    arms = sorted({bounds_of(r) for r in results})
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in results:
+        groups[(r.get("planner", "?"), bounds_of(r))].append(r)
+    groups = dict(sorted(groups.items()))
+    lines = [
+        "# Remark 1: conservative vs relaxed MPC bounds",
+        "",
+        "Every (episode, planner) ran once per arm, the same episodes and seeds:",
+        "",
+        *(f"- {describe(a)}" if a in ARMS else f"- {a}: unknown arm" for a in arms),
+        "",
+        CI_NOTE,
+        "",
+        CONTACT_NOTE + " Commanded velocity / heading change: the MPC's StepCommand (touchdown velocity, "
+        "heading change per step), averaged per episode (max: the episode's largest), then over episodes.",
+        "",
+        *_table(groups, ["planner", "MPC bounds"], REMARK1_COLUMNS),
+    ]
+    return "\n".join(lines) + "\n"
 
-    From the episode's ``trace.npz`` (people at the crowd rate, robot interpolated to their stamps):
-    who closed the gap at that moment (velocity components along the robot-pedestrian line).
-    """
-    trace = Path(row.get("log_dir") or "") / "trace.npz"
-    if not trace.is_file():
-        return []
-    if contact_m is None:
-        from shared.limits import load_limits  # noqa: PLC0415
 
-        lim = load_limits()
-        contact_m = lim.robot_radius_m + lim.pedestrian_radius_m
-    t = np.load(trace)
-    rob, ppl = t["robot"], t["people"]
-    if len(rob) < 2 or not len(ppl):
-        return []
-    out = []
-    for pid in np.unique(ppl[:, 0]):
-        p = ppl[ppl[:, 0] == pid]
-        p = p[(p[:, 1] >= rob[0, 0]) & (p[:, 1] <= rob[-1, 0])]
-        if len(p) < 2:
+def _pooled(rows: list[dict], base: Path | None) -> np.ndarray:
+    """All step commands ``[t, v, dtheta]`` of these episodes, from their traces."""
+    cmds = []
+    for r in rows:
+        trace = _trace_path(r, base)
+        if trace.is_file():
+            cmds.append(np.load(trace)["step_cmds"].reshape(-1, 3))
+    return np.concatenate(cmds) if cmds else np.zeros((0, 3))
+
+
+def write_remark1_figure(out: Path, results: list[dict], name: str = "remark1.png") -> Path | None:
+    """Fig. 4c/d style for the arms: commands over time in one episode all of them ran (top), and
+    their distributions over every episode (bottom), per planner x bounds."""
+    from shared.limits import load_limits  # noqa: PLC0415 - only the figure needs the limits
+
+    label = _arm_label(results)
+    groups: dict[str, list[dict]] = defaultdict(list)
+    for r in results:
+        groups[label(r)].append(r)
+    if not groups:
+        return None
+    planners = sorted({str(r.get("planner")) for r in results})
+    arms = sorted({bounds_of(r) for r in results})
+    color = {p: f"C{i}" for i, p in enumerate(planners)}
+    style = {a: ("-", "--", ":", "-.")[i % 4] for i, a in enumerate(arms)}
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8))
+    by_key = _by_episode(results)
+    pick = closest_pair(by_key) if by_key else None
+    for lab, r in sorted((by_key.get(pick) or {}).items()):
+        trace = _trace_path(r, out)
+        if not trace.is_file():
             continue
-        rx, ry = np.interp(p[:, 1], rob[:, 0], rob[:, 1]), np.interp(p[:, 1], rob[:, 0], rob[:, 2])
-        inside = np.hypot(p[:, 2] - rx, p[:, 3] - ry) < contact_m
-        for k in np.flatnonzero(inside[1:] & ~inside[:-1]) + 1:
-            dt = p[k, 1] - p[k - 1, 1]
-            if dt <= 0:
-                continue
-            v_ped = (p[k, 2:4] - p[k - 1, 2:4]) / dt
-            v_rob = np.array([rx[k] - rx[k - 1], ry[k] - ry[k - 1]]) / dt
-            u = p[k, 2:4] - np.array([rx[k], ry[k]])
-            u = u / max(float(np.linalg.norm(u)), 1e-9)
-            out.append(
-                {
-                    "t_s": float(p[k, 1]),
-                    "ped_id": int(pid),
-                    "robot_closing_mps": float(v_rob @ u),
-                    "pedestrian_closing_mps": float(-v_ped @ u),
-                    "robot_speed_mps": float(np.linalg.norm(v_rob)),
-                    "pedestrian_speed_mps": float(np.linalg.norm(v_ped)),
-                }
-            )
-    return out
+        cmd = np.load(trace)["step_cmds"].reshape(-1, 3)
+        kw = {"color": color[str(r.get("planner"))], "ls": style[bounds_of(r)], "label": lab}
+        axes[0, 0].plot(cmd[:, 0], cmd[:, 1], **kw)
+        axes[0, 1].plot(cmd[:, 0], np.degrees(cmd[:, 2]), **kw)
+    if pick is not None:
+        axes[0, 0].set_title(f"commanded velocity (m/s), {pick[0]} episode {pick[1]}", fontsize=9)
+        axes[0, 1].set_title(f"commanded heading change (deg/step), {pick[0]} episode {pick[1]}", fontsize=9)
+    for lab, rows in sorted(groups.items()):
+        cmd = _pooled(rows, out)
+        if not len(cmd):
+            continue
+        kw = {"color": color[str(rows[0].get("planner"))], "ls": style[bounds_of(rows[0])]}
+        v_bins = np.linspace(-0.1, 1.6, 52)
+        axes[1, 0].hist(cmd[:, 1], bins=v_bins, density=True, histtype="step", label=f"{lab} (n={len(cmd)})", **kw)
+        axes[1, 1].hist(np.degrees(np.abs(cmd[:, 2])), bins=np.linspace(0, 20, 41), density=True, histtype="step", **kw)
+    lim = load_limits()
+    for a in arms:
+        if a in ARMS:
+            cap = min(lim.v_sag_max_mps, arm_config(a).service.max_touchdown_speed_mps)
+            axes[1, 0].axvline(cap, color="k", ls=style[a], lw=0.8, alpha=0.6)
+    axes[1, 1].axvline(math.degrees(lim.dtheta_max_rad), color="k", lw=0.8, alpha=0.6)
+    axes[1, 0].set_title("commanded velocity, all episodes (density; black: each arm's box)", fontsize=9)
+    axes[1, 1].set_title("|commanded heading change| (deg/step), all episodes (black: dtheta_max)", fontsize=9)
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    axes[0, 0].set_xlabel("sim time (s)")
+    axes[0, 1].set_xlabel("sim time (s)")
+    fig.tight_layout()
+    p = out / name
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def write_tables(out: Path, results: list[dict], dataset: bool) -> tuple[str, list[Path]]:
+    """The run folder's tables: ``eth_ucy.md`` (dataset) or ``summary.md``, and with more than one
+    MPC bound arm ``remark1.md`` + ``remark1.png``. Returns the main table's text and the files."""
+    text = eth_ucy_report(results) if dataset else summary_table(results)
+    main = out / ("eth_ucy.md" if dataset else "summary.md")
+    main.write_text(text)
+    paths = [main]
+    if len({bounds_of(r) for r in results}) > 1:
+        (out / "remark1.md").write_text(remark1_report(results))
+        paths.append(out / "remark1.md")
+        fig = write_remark1_figure(out, results)
+        paths += [fig] if fig else []
+    return text, paths
+
+
+def rescore(folder: Path) -> tuple[list[dict], list[Path]]:
+    """Recompute the contact fields of ``folder/results.jsonl`` from the traces; rewrite the tables."""
+    rows = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines() if line.strip()]
+    new = [rescore_row(r, _trace_path(r, folder)) for r in rows]
+    dest = folder / "results_rescored.jsonl"
+    dest.write_text("".join(json.dumps(r, default=float) + "\n" for r in new))
+    _, paths = write_tables(folder, new, dataset=any(r.get("ped_id") is not None for r in new))
+    return new, [dest, *paths]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Re-table an evaluation folder (contacts from its traces)")
+    ap.add_argument("--rescore", type=Path, required=True, metavar="DIR", help="folder with results.jsonl")
+    args = ap.parse_args(argv)
+    if not (args.rescore / "results.jsonl").is_file():
+        print(f"error: no results.jsonl in {args.rescore}", file=sys.stderr)
+        return 2
+    rows, paths = rescore(args.rescore)
+    missing = sum(not _trace_path(r, args.rescore).is_file() for r in rows)
+    print(f"rescored {len(rows) - missing} of {len(rows)} episodes (no trace.npz: {missing})")
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
