@@ -112,9 +112,12 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         root = Path(args.dataset).is_dir()
         jobs = []
-        for ep in episodes:
-            for planner in planners:
-                for arm in arms:
+        # arm by arm, and within an arm round-robin over the splits: a sweep stopped early has whole
+        # arms first and every split in what it has
+        order = sorted(episodes, key=lambda e: (e.index, e.split))
+        for arm in arms:
+            for ep in order:
+                for planner in planners:
                     split = args.planner_split or (ep.split if root else "zara1")
                     spec = episode_spec(
                         ep,
