@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 from typing import NamedTuple
 
 import mujoco
@@ -46,11 +47,21 @@ from services.sim.crowd_replay import ReplayCrowd
 from services.sim.scenario import Scenario, load_scenario, robot_radius_m
 from services.sim.scene import HIDDEN_Z_M, build_model, pedestrian_mocap_ids
 from shared.msgs import BasePose, CrowdState, EventType, RobotState
+from shared.msgs.bounds import BOUNDS
 
 # Foot contact hysteresis (N, vertical force): docs/WALKING.md sec. 4's touchdown rule is "swing Fz > 40 N".
 TOUCHDOWN_N = 40.0
 LIFTOFF_N = 10.0
 FOOT_NAMES = ("left foot", "right foot")  # EVENT_CONTACT subject_id 0 / 1
+
+
+def crowd_label(scenario_name: str, dataset: str) -> str:
+    """CrowdState.scenario: the scenario's name, or ``replay:<file stem>``, within the field's bound.
+    The full dataset path overran the 64-byte bound on one machine's zara paths, and every
+    subscriber dropped every crowd message as oversize: the planner and the MPC saw nobody."""
+    text = f"replay:{Path(dataset).stem}" if dataset else scenario_name
+    limit = BOUNDS["digitnav.CrowdState"]["scenario"][1]
+    return text.encode()[:limit].decode(errors="ignore")
 
 
 class SimEvent(NamedTuple):
@@ -110,6 +121,7 @@ class SimCore:
             scenario if scenario is not None else load_scenario(cfg.crowd.scenario), cfg.robot
         )
         self.crowd = crowd if crowd is not None else make_crowd(cfg, self.scenario)
+        self._crowd_label = crowd_label(self.scenario.name, cfg.crowd.dataset)
         self.model = build_model(self.crowd.radius, cfg.crowd.pedestrians_collide, self.scenario.robot.goal_m)
         apply_to_model(self.model, cfg.hardware)
         self.data = mujoco.MjData(self.model)
@@ -461,9 +473,8 @@ class SimCore:
         msg.vx_mps[:] = c.vel[a, 0]
         msg.vy_mps[:] = c.vel[a, 1]
         msg.radius_m[:] = c.radius[a]
-        name = self.scenario.name if not self.config.crowd.dataset else f"replay:{self.config.crowd.dataset}"
-        if msg.scenario != name:  # (a reused message keeps every assigned string: assign once)
-            msg.scenario = name
+        if msg.scenario != self._crowd_label:  # (a reused message keeps every assigned string: assign once)
+            msg.scenario = self._crowd_label
 
     def pop_events(self) -> list[SimEvent]:
         """Events since the last call (oldest first)."""

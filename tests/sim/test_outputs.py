@@ -14,6 +14,7 @@ from services.sim.render import FrameRecorder
 from services.sim.scenario import PedestrianSpec, RobotSpec, Scenario
 from services.sim.viz import SceneBuilder
 from shared import msgs
+from shared.msgs.bounds import bounds_checker
 from tests.sim.helpers import sim_config, stand_pd
 from tests.sim.test_crowd import write_dataset
 
@@ -30,7 +31,9 @@ def test_base_pose_follows_the_scenario_start() -> None:
 
 
 def test_replay_dataset_drives_the_mujoco_scene(tmp_path: Path) -> None:
-    path = tmp_path / "scene.txt"
+    # a deep dataset path: the crowd message must still fit its bounds, or every subscriber drops it
+    path = tmp_path / ("long_dataset_folder_" * 4) / "scene.txt"
+    path.parent.mkdir()
     rows = write_dataset(path)
     core = SimCore(sim_config(crowd={"scenario": "head_on", "dataset": str(path)}))
     assert isinstance(core.crowd, ReplayCrowd) and core.model.nmocap == core.crowd.num_slots
@@ -41,7 +44,8 @@ def test_replay_dataset_drives_the_mujoco_scene(tmp_path: Path) -> None:
     core.fill_crowd(crowd_msg)
     here = rows[rows[:, 0] == rows[0, 0] + 30]
     assert sorted(crowd_msg.id) == sorted(here[:, 1].astype(int).tolist())
-    assert crowd_msg.scenario.startswith("replay:")
+    assert crowd_msg.scenario == "replay:scene"
+    assert bounds_checker(msgs.CrowdState.DESCRIPTOR)(crowd_msg) == ""  # what the transport checks
     for ped_id, x, y in zip(crowd_msg.id, crowd_msg.x_m, crowd_msg.y_m):
         row = here[here[:, 1] == ped_id][0]
         assert (x, y) == pytest.approx((row[2], row[3]), abs=1e-9)

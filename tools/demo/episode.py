@@ -499,6 +499,19 @@ def run_episode(
     return result, monitor
 
 
+#: subscriber drop reasons for a malformed message (shared/transport.py _Inbox.accept)
+MALFORMED_DROPS = (
+    "decode_error",
+    "schema_mismatch",
+    "wrong_schema",
+    "oversize",
+    "bad_shape",
+    "non_finite",
+    "unstamped",
+    "handler_error",
+)
+
+
 def degradation_report(diag: dict[str, msgs.Diagnostics]) -> list[str]:
     """What the services' own counters say went wrong in real time (empty when nothing did)."""
 
@@ -527,6 +540,13 @@ def degradation_report(diag: dict[str, msgs.Diagnostics]) -> list[str]:
         out.append(f"sim: {sim['damping_ticks']} ticks in damping (no commands for 20 ms)")
     if mpc.get("solver_failed", 0):
         out.append(f"mpc: {mpc['solver_failed']} failed solves")
+    # a malformed input is dropped and counted by its subscriber (shared/transport.py); in a healthy
+    # stack there are none, so any is news (a 65-byte scenario label once blinded planner and MPC)
+    for name in sorted(diag):
+        for key, value in counters(name).items():
+            topic, _, reason = key.rpartition(":")
+            if value and reason in MALFORMED_DROPS:
+                out.append(f"{name}: {value} {topic.split('/', 1)[-1]} messages dropped ({reason})")
     return out
 
 
