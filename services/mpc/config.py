@@ -130,6 +130,11 @@ class ServiceConfig:
     # from its route (heading gradient zero at 180 deg): the robot walked backwards to its goal
     # for 40 s after dodging round (dense_group, eval seed 4). Forward-only, it turns round.
     min_touchdown_speed_mps: float = 0.0
+    # plan heading changes within the walking controller's turn envelope (shared/limits.toml
+    # turn_*: 15 deg per step up to 0.5 m/s, 5 deg from 1.0 m/s), not only the flat dtheta_max:
+    # the WBC clips what exceeds it, so an unaware plan turns less than it predicts. Off in the
+    # shipped config (today's behaviour at the 0.8 m/s box); the Remark 1 "walkable" arm turns it on
+    model_turn_envelope: bool = False
     # infeasible plan along the path -> plan a stop in place instead (MpcCore._yield); only for
     # crowds that react to the robot (config.toml)
     yield_when_infeasible: bool = False

@@ -63,7 +63,7 @@ import piqp
 
 from services.mpc.config import MpcConfig
 from services.mpc.lip import LipModel
-from shared.limits import LocomotionLimits
+from shared.limits import LocomotionLimits, turn_ratio
 
 _ROW_BUCKETS = (0, 4, 8, 12, 16, 24, 32, 48, 64, 96, 128)  # barrier rows per preallocated QP
 _P_REGULARISATION = 1.0e-8
@@ -208,6 +208,11 @@ class LipSqpMpc:
         self.foot_lo = max(limits.foot_x_min_m, -limits.com_x_rel_max_m)
         self.foot_hi = min(limits.foot_x_max_m, limits.com_x_rel_max_m)
         self.dth_max = limits.dtheta_max_rad
+        # heading box per step: dtheta_max, or the WBC's turn envelope at the step's speed
+        # (refreshed at each linearisation point, _heading_caps)
+        self._turn_envelope = config.service.model_turn_envelope
+        self._dth_cap = np.full(n, self.dth_max)
+        self._v_pair = np.zeros((2, n))
         w = config.weights
         d = np.zeros((max(n - 1, 0), n))  # foot-rate differences p_k - p_{k-1}, k >= 1
         for k in range(1, n):
@@ -495,10 +500,15 @@ class LipSqpMpc:
         free = v0 * self._s_free[:nu]
         np.subtract(self._box_lo, free, out=bk.h_l[:nu])
         np.subtract(self._box_hi, free, out=bk.h_u[:nu])
-        # heading trust region inside the heading box
+        # heading trust region inside the heading box (kept non-empty where the envelope's cap
+        # moved below the linearisation point: the bounds then meet at the cap)
         th_lin = u0[n:]
-        np.maximum(th_lin - tr, -self.dth_max, out=bk.x_l[self.i_th])
-        np.minimum(th_lin + tr, self.dth_max, out=bk.x_u[self.i_th])
+        cap = self._heading_caps(ro, v0)
+        lo, hi = bk.x_l[self.i_th], bk.x_u[self.i_th]
+        np.maximum(th_lin - tr, -cap, out=lo)
+        np.minimum(th_lin + tr, cap, out=hi)
+        np.minimum(lo, cap, out=lo)
+        np.maximum(hi, -cap, out=hi)
         # discrete CBF chain on supporting halfspaces (paper eq. (8)), linear in P:
         # hl_{k+1} - (1-gamma) hl_k + s >= 0 with hl_k = n_k.(P_k - q_k) - r_k, hl_0 = h_0 fixed.
         # Only rows whose residual at ro is below barrier.row_activation_m enter the QP (the merit
@@ -521,6 +531,23 @@ class LipSqpMpc:
             if m_rows < bk.n_cbf:  # unused rows of the bucket: 0 >= -1, always true
                 bk.G[r0 + m_rows :] = 0.0
                 bk.h_l[r0 + m_rows :] = -1.0
+
+    def _heading_caps(self, ro: _Rollout, v0: float) -> np.ndarray:
+        """|dtheta_k| bound per step: the WBC applies its turn envelope at the faster of the step's
+        start and end speed (the speed it walks and the one it is asked for), here those of the
+        linearisation point."""
+        if not self._turn_envelope:
+            return self._dth_cap
+        lim = self.limits
+        pair = self._v_pair
+        pair[0, 0] = v0
+        pair[0, 1:] = ro.v1[:-1]
+        pair[1] = ro.v1
+        ratio = turn_ratio(
+            pair.max(axis=0), lim.turn_full_below_mps, lim.turn_max_speed_mps, lim.turn_ratio_at_max_speed
+        )
+        np.multiply(ratio, self.dth_max, out=self._dth_cap)
+        return self._dth_cap
 
     # ------------------------------------------------------------- pedestrians
     def _select_pedestrians(self, prob: MpcProblem, guess_pos: np.ndarray) -> tuple[int, int]:
@@ -562,8 +589,15 @@ class LipSqpMpc:
             dx, dy = float(wp[k, 0]) - x, float(wp[k, 1]) - y
             want = math.atan2(dy, dx) if dx * dx + dy * dy > 1e-4 else heading
             dth = (want - heading + math.pi) % (2.0 * math.pi) - math.pi
-            dth = min(max(dth, -self.dth_max), self.dth_max)
             p = min(max((a * v - float(v_ref[k])) / b, self.foot_lo), self.foot_hi)
+            cap = self.dth_max
+            if self._turn_envelope:
+                lim = self.limits
+                fast = max(abs(v), abs(a * v - b * p))  # this step's start and end speed
+                cap *= float(
+                    turn_ratio(fast, lim.turn_full_below_mps, lim.turn_max_speed_mps, lim.turn_ratio_at_max_speed)
+                )
+            dth = min(max(dth, -cap), cap)
             out[k], out[n + k] = p, dth
             heading += dth
             travel = (1.0 - a) * p + e * v

@@ -143,9 +143,10 @@ class AlipConfig:
     #: less, down to ``turn_ratio_at_max_speed`` of it at ``turn_max_speed_mps``. Every live fall of
     #: the passivity law (5 of 29 demos) came after the MPC asked for alternating 12-15 deg steps at
     #: 0.75-0.8 m/s; people slow down to turn, and so does this controller's command intake.
-    turn_full_below_mps: float = 0.5
-    turn_max_speed_mps: float = 1.0
-    turn_ratio_at_max_speed: float = 0.33
+    #: Defaults from shared/limits.toml, where the MPC reads them too (service.model_turn_envelope).
+    turn_full_below_mps: float = field(default_factory=lambda: _limits().turn_full_below_mps)
+    turn_max_speed_mps: float = field(default_factory=lambda: _limits().turn_max_speed_mps)
+    turn_ratio_at_max_speed: float = field(default_factory=lambda: _limits().turn_ratio_at_max_speed)
     #: Step-to-step change of the commanded speed magnitude. The live MPC has asked for
     #: 0.29 -> 0.76 -> 0.29 m/s on consecutive steps while turning 15 deg each way; the soak's
     #: falls came out of such sequences. Speeding up: at most ``max_speed_change_mps`` per step up

@@ -45,6 +45,7 @@ from services.wbc.passivity import PassivityWBC
 from services.wbc.swing import SwingTrajectory
 from services.wbc.targets import TaskTargets
 from services.wbc.wbc_qp import QpLaw
+from shared.limits import turn_ratio
 
 _BOTH_FEET = (LEFT, RIGHT)
 
@@ -167,9 +168,8 @@ class WalkingController:
     def turn_limit(self, v_sagittal_mps: float) -> float:
         """The heading change allowed for one step at this commanded speed (the turn envelope)."""
         a = self.config.alip
-        full, vmax = a.turn_full_below_mps, a.turn_max_speed_mps
-        x = min(max((abs(v_sagittal_mps) - full) / max(vmax - full, 1e-9), 0.0), 1.0)
-        return a.max_heading_change_rad * (1.0 - x * (1.0 - a.turn_ratio_at_max_speed))
+        ratio = turn_ratio(v_sagittal_mps, a.turn_full_below_mps, a.turn_max_speed_mps, a.turn_ratio_at_max_speed)
+        return a.max_heading_change_rad * float(ratio)
 
     def limit_speed_change(self, v_from_mps: float, v_to_mps: float) -> float:
         """The speed commanded for the next step after the step-to-step limits (AlipConfig)."""

@@ -14,7 +14,7 @@ from shared.limits import load_limits
 from shared.service import overrides_from
 from tools.demo.episode import EpisodeSpec, build_launch
 from tools.evaluate import __main__ as evaluate
-from tools.evaluate.arms import CONSERVATIVE, RELAXED, arm_config, arm_overrides, parse_arms
+from tools.evaluate.arms import CONSERVATIVE, RELAXED, WALKABLE, arm_config, arm_overrides, describe, parse_arms
 
 
 def service_args(spec: EpisodeSpec) -> dict[str, list[str]]:
@@ -61,3 +61,12 @@ def test_bad_arms_and_overrides_are_refused(capsys: pytest.CaptureFixture[str]) 
     # the MPC's own validation still applies to what an arm would set
     with pytest.raises(ConfigError, match="min_reference_speed_mps: must be <="):
         load_mpc_config(overrides=overrides_from(["service.max_reference_speed_mps=0.2"]))
+
+
+def test_walkable_arm_adds_the_turn_envelope_to_the_relaxed_one() -> None:
+    walkable = service_args(EpisodeSpec(mode="lockstep", dataset="x.txt", overrides=arm_overrides(WALKABLE)))
+    assert sets(walkable["mpc"])[1:] == [*(kv for _, kv in arm_overrides(RELAXED)), "service.model_turn_envelope=true"]
+    cfg = arm_config(WALKABLE)
+    assert cfg.service.model_turn_envelope and not arm_config(RELAXED).service.model_turn_envelope
+    assert "turn envelope" in describe(WALKABLE) and "flat 15 deg" in describe(RELAXED)
+    assert parse_arms("conservative,relaxed,walkable") == [CONSERVATIVE, RELAXED, WALKABLE]

@@ -131,3 +131,44 @@ def test_limits_come_from_the_shared_file(mpc: LipSqpMpc) -> None:
     assert mpc.N == LIMITS.horizon_steps == 8
     assert mpc.dth_max == LIMITS.dtheta_max_rad
     assert mpc.r_safe == pytest.approx(LIMITS.robot_radius_m + LIMITS.pedestrian_radius_m + CFG.barrier.margin_m)
+
+
+def test_turn_envelope_caps_heading_changes_at_speed() -> None:
+    """service.model_turn_envelope: a sharp turn asked at 1.2 m/s gets at most the walking
+    controller's envelope per step (shared/limits.toml turn_*), not the flat dtheta_max; slow
+    steps keep the full 15 deg."""
+    from dataclasses import replace
+
+    from shared.limits import turn_ratio
+
+    on = replace(CFG, service=replace(CFG.service, model_turn_envelope=True))
+    n = LIMITS.horizon_steps
+    # waypoints 90 deg to the left at walking pace, robot already at 1.2 m/s along x
+    wp = np.column_stack([np.full(n, 0.5), 0.5 * LIMITS.step_time_s * np.arange(1, n + 1)])
+    prob = MpcProblem(
+        state0=np.array([0.0, 0.0, 0.0, 1.2]),
+        waypoints=wp,
+        v_ref=np.full(n, 1.2),
+        terminal_target=wp[-1],
+        ped_pos=np.zeros((0, 2)),
+        ped_vel=np.zeros((0, 2)),
+    )
+    free = LipSqpMpc(LIMITS, CFG).solve(prob)
+    capped_mpc = LipSqpMpc(LIMITS, on)
+    capped = capped_mpc.solve(prob)
+    _check_plan(capped_mpc, prob, capped)
+    assert abs(free.dtheta_rad[0]) > 0.9 * LIMITS.dtheta_max_rad  # unaware: the full 15 deg at 1.2 m/s
+    v = capped.states[:, 3]
+    allowed = LIMITS.dtheta_max_rad * turn_ratio(
+        np.maximum(np.abs(v[:-1]), np.abs(v[1:])),
+        LIMITS.turn_full_below_mps,
+        LIMITS.turn_max_speed_mps,
+        LIMITS.turn_ratio_at_max_speed,
+    )
+    # the executed first step is within the envelope at the plan's own speeds; later steps are
+    # capped at the last linearisation point's speeds (re-planned every step, sqp.py _heading_caps)
+    assert abs(capped.dtheta_rad[0]) <= allowed[0] + 1e-3
+    assert abs(capped.dtheta_rad[0]) <= LIMITS.dtheta_max_rad * LIMITS.turn_ratio_at_max_speed + 1e-3
+    assert capped.cost > free.cost  # the envelope is a real constraint here
+    slow = replace(prob, state0=np.array([0.0, 0.0, 0.0, 0.3]), v_ref=np.full(n, 0.3))
+    assert abs(capped_mpc.solve(slow).dtheta_rad[0]) > 0.9 * LIMITS.dtheta_max_rad

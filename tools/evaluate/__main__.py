@@ -4,7 +4,7 @@
                                 [--seeds 5] [--workers 2] [--time-limit 60] [--out logs/eval-...]
     python -m tools.evaluate --dataset $ETH_UCY [--splits eth,hotel,...]
                                 [--episodes 2] [--planners stl,nostl] [--workers 2] [--time-limit 60]
-    ... [--mpc-bounds conservative,relaxed]
+    ... [--mpc-bounds conservative,relaxed,walkable]
 
 Every (scenario, seed) runs once per planner, so the planners face the same episodes.
 Episodes run in parallel worker processes (each one launches its own stack on its own
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--mpc-bounds",
         default=CONSERVATIVE,
-        help="comma-separated MPC bound arms (conservative, relaxed): each episode and planner once per arm",
+        help="MPC bound arms, comma-separated (conservative, relaxed, walkable: tools/evaluate/arms.py)",
     )
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)

@@ -6,7 +6,11 @@ conservative margin below it. Each arm is a set of MPC ``--set`` overrides (Epis
 - ``conservative``: the shipped services/mpc/config.toml (touchdown speed box 0.8 m/s, path
   references 0.3-0.65 m/s): no overrides, today's behaviour;
 - ``relaxed``: the box at the shared v_sag_max (1.4 m/s, shared/limits.toml, what the walking
-  suite holds) and references up to 1.2 m/s.
+  suite holds) and references up to 1.2 m/s; the heading box stays the flat 15 deg per step,
+  which the walking controller clips above 0.5 m/s (its turn envelope);
+- ``walkable``: ``relaxed`` plus the turn envelope in the MPC (``service.model_turn_envelope``):
+  heading changes per step as the walking controller executes them, from the same
+  shared/limits.toml figures. Speed and turning are then both what the controller can do.
 
 Both keys act in MpcCore: ``max_touchdown_speed_mps`` caps the velocity box (``min`` with the
 shared v_sag_max), ``max_reference_speed_mps`` caps the path-following references.
@@ -18,8 +22,8 @@ from services.mpc.config import MpcConfig, load_mpc_config
 from shared.limits import load_limits
 from shared.service import overrides_from
 
-CONSERVATIVE, RELAXED = "conservative", "relaxed"
-ARMS = (CONSERVATIVE, RELAXED)
+CONSERVATIVE, RELAXED, WALKABLE = "conservative", "relaxed", "walkable"
+ARMS = (CONSERVATIVE, RELAXED, WALKABLE)
 RELAXED_REFERENCE_MPS = 1.2  # below the box: the WBC's speed loop overshoots while accelerating
 
 
@@ -38,7 +42,9 @@ def arm_overrides(arm: str) -> tuple[tuple[str, str], ...]:
         return ()
     if arm == RELAXED:
         return _relaxed()
-    raise ValueError(f"unknown MPC bound arm {arm!r}, expected {CONSERVATIVE} or {RELAXED}")
+    if arm == WALKABLE:
+        return (*_relaxed(), ("mpc", "service.model_turn_envelope=true"))
+    raise ValueError(f"unknown MPC bound arm {arm!r}, expected one of {', '.join(ARMS)}")
 
 
 def parse_arms(text: str) -> list[str]:
@@ -62,7 +68,8 @@ def describe(arm: str) -> str:
     svc = arm_config(arm).service
     cap = min(load_limits().v_sag_max_mps, svc.max_touchdown_speed_mps)
     sets = ", ".join(f"`--set {kv}`" for _, kv in arm_overrides(arm)) or "no overrides"
+    turn = "the WBC's turn envelope" if svc.model_turn_envelope else "a flat 15 deg"
     return (
         f"{arm}: touchdown speed box {cap:.2f} m/s, references "
-        f"{svc.min_reference_speed_mps:.2f}-{svc.max_reference_speed_mps:.2f} m/s ({sets})"
+        f"{svc.min_reference_speed_mps:.2f}-{svc.max_reference_speed_mps:.2f} m/s, heading box {turn} ({sets})"
     )

@@ -389,7 +389,7 @@ def remark1_report(results: list[dict]) -> str:
         groups[(r.get("planner", "?"), bounds_of(r))].append(r)
     groups = dict(sorted(groups.items()))
     lines = [
-        "# Remark 1: conservative vs relaxed MPC bounds",
+        "# Remark 1: the planners under conservative and relaxed MPC bounds",
         "",
         "Every (episode, planner) ran once per arm, the same episodes and seeds:",
         "",
