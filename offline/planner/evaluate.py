@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -250,6 +251,15 @@ def _short(path: Path) -> str:
         return str(Path(path).resolve().relative_to(Path.cwd()))
     except ValueError:
         return str(path)
+
+
+def _portable(arg: str) -> str:
+    """A command-line argument as the results file shows it: the dataset root as ``$ETH_UCY`` when
+    that variable names it (no machine's absolute path in a committed table)."""
+    root = os.environ.get("ETH_UCY")
+    if root and Path(arg).exists() and Path(arg).resolve() == Path(root).resolve():
+        return "$ETH_UCY"
+    return arg
 
 
 def _cut(a: float, b: float) -> str:
@@ -569,7 +579,9 @@ def main(argv: list[str] | None = None) -> None:
             + f" ({time.perf_counter() - t0:.0f}s)",
             flush=True,
         )
-    command = "python -m offline.planner.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
+    command = "python -m offline.planner.evaluate " + " ".join(
+        _portable(a) for a in (sys.argv[1:] if argv is None else argv)
+    )
     (args.out / "results.json").write_text(json.dumps({"command": command, "splits": all_results}, indent=1))
     (args.out / "results.md").write_text(markdown_table(all_results, command, args.limits))
     violin_figure(per_window, args.out / "fig4a.png")
