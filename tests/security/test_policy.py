@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import stat
+import subprocess
 from pathlib import Path
 
 import json5
+import pytest
 import zenoh
 
 from shared.zenoh.secure import make_credentials, policy
@@ -80,3 +82,30 @@ def test_generate_writes_private_files_and_keeps_passwords(tmp_path: Path) -> No
     rotated = make_credentials.generate(out, rotate=True).passwords
     assert all(rotated[n] != first.passwords[n] for n in rotated)
     assert len(set(rotated.values())) == len(rotated)
+
+
+def test_two_host_credentials_name_every_dialled_address(tmp_path: Path) -> None:
+    """A router reached by loopback on the robot and through a link address from the offboard
+    host: it listens on both, the offboard identity dials its own route, and the router's
+    certificate names both addresses (a TLS client checks the address it dialled)."""
+    creds = make_credentials.generate(
+        tmp_path / "secure",
+        router="tcp/127.0.0.1:17447",
+        listen=["tcp/127.0.0.1:17447", "tcp/10.77.1.2:17447"],
+        clients={"planner": "tcp/10.77.2.1:17447"},
+        tls=True,
+    )
+    router = json5.loads(creds.router_config.read_text())
+    assert router["listen"]["endpoints"] == ["tls/127.0.0.1:17447", "tls/10.77.1.2:17447"]
+    zenoh.Config.from_json5(json.dumps(router))
+    assert json5.loads(creds.client_config("planner").read_text())["connect"]["endpoints"] == ["tls/10.77.2.1:17447"]
+    assert json5.loads(creds.client_config("wbc").read_text())["connect"]["endpoints"] == ["tls/127.0.0.1:17447"]
+    text = subprocess.run(
+        ["openssl", "x509", "-noout", "-ext", "subjectAltName", "-in", str(creds.directory / "tls" / "router.pem")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert all(f"IP Address:{ip}" in text for ip in ("127.0.0.1", "10.77.1.2", "10.77.2.1")), text
+    with pytest.raises(ValueError, match="unknown identities"):
+        make_credentials.generate(tmp_path / "bad", clients={"plannr": "tcp/10.0.0.1:7447"})

@@ -23,29 +23,24 @@ and ``fig4cd_eth_ucy.png``.
 carry ``mpc_bounds``, the tables group by planner x bounds, and with more than one arm the run also
 writes ``remark1.md`` and ``remark1.png``. Every table cell is ``value [95 % CI]`` (bootstrap over
 episodes); ``python -m tools.evaluate.report --rescore DIR`` re-tables an older run from its traces.
+
+``--ray [ADDRESS]``: the episodes as Ray tasks instead of local processes, on a local Ray or on
+the cluster at ADDRESS; same rows, same tables (tools/evaluate/backends.py).
 """
 
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
-import json
-import multiprocessing as mp
-import os
-import signal
 import sys
-import threading
 import time
 from pathlib import Path
-
-from tqdm import tqdm
 
 from services.sim.scenario import list_scenarios
 from tools.demo.episode import EpisodeSpec
 from tools.evaluate.arms import CONSERVATIVE, arm_overrides, parse_arms
+from tools.evaluate.backends import PoolBackend, RayBackend, run_jobs, signalled
 from tools.evaluate.eth_ucy import episode_spec, substitution_episodes
 from tools.evaluate.report import closest_pair, write_figures, write_tables
-from tools.evaluate.runner import run_job, worker_init
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,6 +80,15 @@ def main(argv: list[str] | None = None) -> int:
         "--mpc-bounds",
         default=CONSERVATIVE,
         help="MPC bound arms, comma-separated (conservative, relaxed, walkable: tools/evaluate/arms.py)",
+    )
+    ap.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="episodes as Ray tasks (pip install '.[ray]'): a local Ray with --workers CPUs, or the cluster "
+        "at ADDRESS (tools/evaluate/backends.py)",
     )
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
@@ -131,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
                         return 2
                     jobs.append((spec, str(out / f"{ep.name}-{planner}{_arm_suffix(arm)}"), ep.meta() | _arm_meta(arm)))
         out.mkdir(parents=True, exist_ok=True)
-        results = _run(jobs, out, args.workers)
+        results = _run(jobs, out, args.workers, args.ray)
         text, tables = write_tables(out, results, dataset=True)
         figs = write_figures(out, results, name="fig4cd_eth_ucy.png", choose=closest_pair)
         print(text)
@@ -163,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                     # scenario and seed too: a row of an episode that broke still lands in its group
                     jobs.append((spec, str(out / name), {"scenario": scen, "seed": seed, **_arm_meta(arm)}))
     out.mkdir(parents=True, exist_ok=True)
-    results = _run(jobs, out, args.workers)
+    results = _run(jobs, out, args.workers, args.ray)
     table, tables = write_tables(out, results, dataset=False)
     figs = write_figures(out, results)
     print(table)
@@ -180,82 +184,15 @@ def _arm_meta(arm: str) -> dict:
     return {"mpc_bounds": arm}
 
 
-_signalled: list[int] = []  # the signal that stopped the evaluation, if one did
-
-
 def _exit_code() -> int:
     """0, or 128 + the signal that stopped the run (what a shell reports for a killed job)."""
-    return 128 + _signalled[0] if _signalled else 0
+    return 128 + signalled[0] if signalled else 0
 
 
-STOP_GRACE_S = 4.0  # SIGINT/SIGTERM: workers get this long to stop their stacks, then SIGKILL
-
-
-def _run(jobs: list[tuple], out: Path, workers: int) -> list[dict]:
-    """All episodes in ``workers`` processes, one progress bar; results.jsonl written as they finish.
-
-    SIGINT/SIGTERM stop the whole tree within 5 s: pending episodes are cancelled, each worker is
-    told to stop (its running episode ends as ``interrupted`` and its stack is stopped; it then
-    exits instead of taking the next job), and workers still there after ``STOP_GRACE_S`` are
-    killed (their launchers' stacks follow through PDEATHSIG)."""
-    results: list[dict] = []
-    ctx = mp.get_context("spawn")
-    stop = threading.Event()
-
-    def on_signal(signum: int, _frame: object) -> None:
-        _signalled.append(signum)
-        stop.set()
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=worker_init)
-    try:
-        with (out / "results.jsonl").open("w") as fh:
-            futures = {pool.submit(run_job, job): job for job in jobs}
-            pending = set(futures)
-            bar = tqdm(total=len(futures), desc="episodes", unit="ep")
-            while pending and not stop.is_set():
-                done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    results.append(_row(fut, futures[fut]))
-                    fh.write(json.dumps(results[-1], default=float) + "\n")
-                    fh.flush()
-                    bar.update(1)
-                    ok = sum(1 for x in results if x.get("success"))
-                    bar.set_postfix(success=f"{ok}/{len(results)}")
-            bar.close()
-    finally:
-        if stop.is_set():
-            _stop_workers(pool)
-            print(f"evaluation stopped: {len(results)} of {len(jobs)} episodes done", file=sys.stderr)
-        pool.shutdown(wait=not stop.is_set(), cancel_futures=True)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return results
-
-
-def _row(fut: cf.Future, job: tuple) -> dict:
-    try:
-        return fut.result()
-    except Exception as exc:  # noqa: BLE001 - one broken episode must not lose the others
-        r = {"error": f"{type(exc).__name__}: {exc}", "success": False, "planner": job[0].planner}
-        r["end_reason"] = "error"
-        if len(job) > 2:
-            r.update(job[2])
-        return r
-
-
-def _stop_workers(pool: cf.ProcessPoolExecutor) -> None:
-    procs = list(getattr(pool, "_processes", {}).values())
-    for p in procs:
-        if p.is_alive():
-            os.kill(p.pid, signal.SIGTERM)
-    end = time.monotonic() + STOP_GRACE_S
-    for p in procs:
-        p.join(max(0.0, end - time.monotonic()))
-    for p in procs:
-        if p.is_alive():
-            p.kill()
-            p.join(1.0)
+def _run(jobs: list[tuple], out: Path, workers: int, ray_address: str | None = None) -> list[dict]:
+    """All episodes in ``workers`` local processes, or as Ray tasks (``ray_address``: "" = a local Ray)."""
+    backend = PoolBackend(workers) if ray_address is None else RayBackend(ray_address, workers)
+    return run_jobs(jobs, out, backend)
 
 
 if __name__ == "__main__":

@@ -34,12 +34,24 @@ def worker_init() -> None:
 
 def run_job(args: tuple[EpisodeSpec, str] | tuple[EpisodeSpec, str, dict]) -> dict:
     """One episode; an optional third item (e.g. the ETH/UCY substitution) is merged into the row."""
-    spec, out = args[0], args[1]
     if _stopping:
         os._exit(0)
-    result, _ = run_episode(spec, Path(out))  # chains its own signal handler to _on_stop
+    row = _episode_row(args)  # run_episode chains its own signal handler to _on_stop
     if _stopping:
         os._exit(0)  # the evaluation is being stopped: no next job (its episode.json is written)
+    return row
+
+
+def ray_job(args: tuple[EpisodeSpec, str] | tuple[EpisodeSpec, str, dict]) -> dict:
+    """The Ray task (tools/evaluate/backends.py): the same episode and row as :func:`run_job`.
+    No stop protocol of its own: Ray cancels a task with SIGINT, which ends the episode as
+    ``interrupted`` and stops its stack; each task has a fresh worker process."""
+    return _episode_row(args)
+
+
+def _episode_row(args: tuple) -> dict:
+    """One episode; an optional third item (e.g. the ETH/UCY substitution) is merged into the row."""
+    result, _ = run_episode(args[0], Path(args[1]))
     row = dataclasses.asdict(result)
     if len(args) > 2:
         row.update(args[2])

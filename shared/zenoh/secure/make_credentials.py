@@ -2,14 +2,20 @@
 
     python -m shared.zenoh.secure.make_credentials logs/secure [--tls] [--rotate]
         [--namespace digit] [--replay-namespace replay] [--router tcp/127.0.0.1:7447]
+        [--listen ENDPOINT ...] [--client NAME=ENDPOINT ...]
     python -m shared.zenoh.secure.make_credentials --write-templates
+
+Two hosts (docs/SECURITY.md "Across hosts"): the router listens on every address its clients
+dial (``--listen``, default the ``--router`` endpoint), a client on another host dials its own
+route (``--client planner=tcp/10.77.2.1:7447``), and with ``--tls`` the router certificate names
+every one of those addresses (a TLS client checks the address it dialled against it).
 
 Writes (files mode 0600):
     OUT/passwords.txt     user:password lines, read by the router only
     OUT/router.json5      the enforcing router (access control + usrpwd [+ mTLS])
     OUT/<service>.json5   one client config per identity of policy.IDENTITIES
     OUT/tls/              with --tls: an openssl CA, a router certificate
-                          (SAN IP 127.0.0.1) and one client certificate per
+                          (SAN: every address clients dial) and one client certificate per
                           identity (CN = service name)
 
 Existing passwords are kept unless --rotate. ``--write-templates`` regenerates
@@ -20,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import ipaddress
 import json
 import os
 import secrets
@@ -84,8 +91,25 @@ def _openssl(*args: str) -> None:
     subprocess.run(["openssl", *args], check=True, capture_output=True)
 
 
-def make_tls(directory: Path, names: list[str], host: str = "127.0.0.1") -> dict[str, dict[str, str]]:
-    """A self-signed CA, a router certificate and one client certificate per name."""
+def endpoint_host(endpoint: str) -> str:
+    """``tcp/10.0.0.1:7447`` -> ``10.0.0.1`` (``[::1]`` -> ``::1``)."""
+    _, _, addr = endpoint.partition("/")
+    host = addr.rsplit(":", 1)[0]
+    return host.strip("[]")
+
+
+def _san_entry(host: str) -> str:
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        return f"DNS:{host}"
+    return f"IP:{host}"
+
+
+def make_tls(directory: Path, names: list[str], host: str | list[str] = "127.0.0.1") -> dict[str, dict[str, str]]:
+    """A self-signed CA, a router certificate (SAN: ``host``, one or several) and one client
+    certificate per name."""
+    hosts = [host] if isinstance(host, str) else list(dict.fromkeys(host))
     directory.mkdir(parents=True, exist_ok=True)
     os.chmod(directory, 0o700)
     ca_key, ca = directory / "ca.key", directory / "ca.pem"
@@ -95,7 +119,7 @@ def make_tls(directory: Path, names: list[str], host: str = "127.0.0.1") -> dict
     for name in ["router", *names]:
         key, csr, cert = directory / f"{name}.key", directory / f"{name}.csr", directory / f"{name}.pem"
         ext = directory / f"{name}.ext"
-        san = f"subjectAltName=IP:{host}" if name == "router" else f"subjectAltName=DNS:{name}"
+        san = "subjectAltName=" + (",".join(_san_entry(h) for h in hosts) if name == "router" else f"DNS:{name}")
         ext.write_text(san + "\n")
         _openssl("req", *KEY_ARGS, "-nodes", "-subj", f"/CN={name}", "-keyout", str(key),
                  "-out", str(csr))  # fmt: skip
@@ -116,25 +140,43 @@ def generate(
     router: str = DEFAULT_ROUTER,
     tls: bool = False,
     rotate: bool = False,
+    listen: list[str] | None = None,
+    clients: dict[str, str] | None = None,
 ) -> Credentials:
-    """Write passwords, router and client configs into ``directory``."""
+    """Write passwords, router and client configs into ``directory``. ``router``: the endpoint the
+    clients dial; ``listen``: the router's own endpoints (default ``[router]``); ``clients``:
+    identity -> the endpoint that one dials instead (a service on another host)."""
     out = Path(directory).resolve()
     out.mkdir(parents=True, exist_ok=True)
     os.chmod(out, 0o700)
     dict_path = out / "passwords.txt"
     old = {} if rotate else read_passwords(dict_path)
     names = [i.name for i in policy.IDENTITIES]
+    clients = dict(clients or {})
+    unknown = sorted(set(clients) - set(names))
+    if unknown:
+        raise ValueError(f"--client: unknown identities {unknown}; known: {names}")
     passwords = {n: old.get(n) or secrets.token_urlsafe(24) for n in names}
     write_private(dict_path, "".join(f"{n}:{p}\n" for n, p in passwords.items()))
-    certs = make_tls(out / "tls", names) if tls else {}
-    endpoint = _tls_endpoint(router) if tls else router
+    listen = list(listen or [router])
+    dialled = [router, *clients.values()]
+    certs = make_tls(out / "tls", names, [endpoint_host(e) for e in [*listen, *dialled]]) if tls else {}
+
+    def proto(e: str) -> str:
+        return _tls_endpoint(e) if tls else e
+
+    endpoint = proto(router)
     router_cfg = policy.render_router(
-        endpoint, str(dict_path), namespace=namespace, replay_namespace=replay_namespace, tls=certs.get("router")
+        [proto(e) for e in listen],
+        str(dict_path),
+        namespace=namespace,
+        replay_namespace=replay_namespace,
+        tls=certs.get("router"),
     )
     router_path = out / "router.json5"
     write_private(router_path, dump(router_cfg, "enforcing router; keep private"))
     for n in names:
-        cfg = policy.render_client(n, passwords[n], endpoint, tls=certs.get(n))
+        cfg = policy.render_client(n, passwords[n], proto(clients.get(n, router)), tls=certs.get(n))
         write_private(out / f"{n}.json5", dump(cfg, f"identity '{n}'; secret, never commit"))
     return Credentials(out, router_path, endpoint, passwords, tls)
 
@@ -159,6 +201,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--namespace", default=policy.DEFAULT_NAMESPACE)
     ap.add_argument("--replay-namespace", default=policy.DEFAULT_REPLAY_NAMESPACE)
     ap.add_argument("--router", default=DEFAULT_ROUTER, help="router endpoint written into the client configs")
+    ap.add_argument(
+        "--listen", action="append", default=None, help="a router listen endpoint (repeat; default --router)"
+    )
+    ap.add_argument(
+        "--client",
+        action="append",
+        default=[],
+        metavar="NAME=ENDPOINT",
+        help="the endpoint one identity dials instead of --router (repeat)",
+    )
     ap.add_argument("--tls", action="store_true", help="also create a CA and certificates and use mutual TLS")
     ap.add_argument("--rotate", action="store_true", help="new passwords even if OUT/passwords.txt exists")
     ap.add_argument("--write-templates", action="store_true", help="regenerate the shipped reference configs")
@@ -170,6 +222,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.out is None:
         ap.error("an output directory is required (e.g. logs/secure)")
+    clients = {}
+    for item in args.client:
+        name, sep, endpoint = item.partition("=")
+        if not sep or not name or not endpoint:
+            ap.error(f"--client: expected NAME=ENDPOINT, got {item!r}")
+        clients[name] = endpoint
     try:
         creds = generate(
             args.out,
@@ -178,6 +236,8 @@ def main(argv: list[str] | None = None) -> int:
             router=args.router,
             tls=args.tls,
             rotate=args.rotate,
+            listen=args.listen,
+            clients=clients,
         )
     except (OSError, ValueError, subprocess.CalledProcessError) as exc:
         print(f"make_credentials: {exc}", file=sys.stderr)

@@ -152,14 +152,16 @@ def scouting_off() -> dict[str, Any]:
 
 
 def render_router(
-    listen: str,
+    listen: str | list[str],
     dictionary_file: str,
     *,
     namespace: str = DEFAULT_NAMESPACE,
     replay_namespace: str = DEFAULT_REPLAY_NAMESPACE,
     tls: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """Config of the enforcing router. ``tls``: certificate paths (mTLS on)."""
+    """Config of the enforcing router. ``listen``: its endpoint(s) (several where clients reach it
+    by different addresses, e.g. loopback on the robot and a link address for the offboard host);
+    ``tls``: certificate paths (mTLS on)."""
     transport: dict[str, Any] = {"auth": {"usrpwd": {"dictionary_file": dictionary_file}}}
     if tls is not None:
         transport["link"] = {
@@ -172,7 +174,7 @@ def render_router(
         }
     return {
         "mode": "router",
-        "listen": {"endpoints": [listen]},
+        "listen": {"endpoints": [listen] if isinstance(listen, str) else list(listen)},
         "connect": {"endpoints": []},
         "scouting": scouting_off(),
         "transport": transport,
