@@ -52,6 +52,7 @@ M = TypeVar("M", bound=Message)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "zenoh" / "local.json5"
 ROUTER_CONFIG = Path(__file__).resolve().parent / "zenoh" / "router.json5"
+REMOTE_CONFIG = Path(__file__).resolve().parent / "zenoh" / "remote.json5"  # a service on another host
 ENV_CONFIG = "DIGITNAV_ZENOH_CONFIG"
 ENV_ROUTER = "DIGITNAV_ZENOH_ROUTER"
 ENV_NAMESPACE = "DIGITNAV_NAMESPACE"
@@ -105,9 +106,11 @@ def load_zenoh_config(path: str | Path | None = None, router: str | None = None)
     try:
         cfg = zenoh.Config.from_json5(text)
         cfg.insert_json5("scouting/multicast/enabled", "false")
-        # $DIGITNAV_ZENOH_ROUTER re-points only the default config (tests, the launcher's children);
-        # a config file chosen on purpose (e.g. the secure one) keeps its own endpoints.
-        router = router or (None if explicit else os.environ.get(ENV_ROUTER))
+        # $DIGITNAV_ZENOH_ROUTER re-points the default config (tests, the launcher's children) and a
+        # config that leaves its endpoints empty to be pointed (shared/zenoh/remote.json5); a config
+        # with endpoints of its own (e.g. the secure ones) keeps them.
+        blank = not (tree.get("connect") or {}).get("endpoints")
+        router = router or (os.environ.get(ENV_ROUTER) if not explicit or blank else None)
         if router:
             cfg.insert_json5("connect/endpoints", json.dumps([router]))
     except zenoh.ZError as exc:
@@ -716,14 +719,15 @@ class Bus:
         self.close()
 
 
-def open_router(listen: str | None = None, config: str | Path | None = None) -> zenoh.Session:
-    """Open a Zenoh router session in this process (services.router, tests)."""
+def open_router(listen: str | list[str] | None = None, config: str | Path | None = None) -> zenoh.Session:
+    """Open a Zenoh router session in this process (services.router, tests). ``listen``: one
+    endpoint or several (a robot's router: loopback for its own services, the link for another host)."""
     path = Path(config or ROUTER_CONFIG)
     try:
         cfg = zenoh.Config.from_json5(path.read_text())
         cfg.insert_json5("scouting/multicast/enabled", "false")
         if listen:
-            cfg.insert_json5("listen/endpoints", json.dumps([listen]))
+            cfg.insert_json5("listen/endpoints", json.dumps([listen] if isinstance(listen, str) else list(listen)))
         return zenoh.open(cfg)
     except (OSError, zenoh.ZError) as exc:
         raise TransportError(f"cannot start Zenoh router from {path}: {exc}") from None

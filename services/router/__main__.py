@@ -1,6 +1,6 @@
 """The loopback Zenoh router every service meets through.
 
-    python -m services.router [--listen tcp/127.0.0.1:7447] [--config FILE]
+    python -m services.router [--listen tcp/127.0.0.1:7447 ...] [--config FILE]
 
 Runs until SIGINT/SIGTERM. With the default peer config, services discover
 each other through it and then talk directly; tools in client mode (and the
@@ -19,7 +19,9 @@ from shared.transport import ROUTER_CONFIG, TransportError, open_router
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--listen", default=None, help="endpoint to listen on (default from the config)")
+    ap.add_argument(
+        "--listen", action="append", default=None, help="endpoint to listen on (repeat; default from the config)"
+    )
     ap.add_argument("--config", default=str(ROUTER_CONFIG), help="router JSON5 config")
     args = ap.parse_args(argv)
     stop = threading.Event()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
@@ -205,3 +206,22 @@ def test_cli_runs_for_a_duration(tmp_path, worker_module, router_endpoint, names
     )
     assert out.returncode == 0, out.stderr
     assert "stopped: w=0" in out.stdout
+
+
+def test_a_dumped_launch_file_reads_back_the_same(tmp_path):
+    """dump_launch writes what load_launch reads, escapes included; subset keeps one host's part."""
+    from tools.demo.episode import STACK_FILE
+    from tools.launch.spec import dump_launch, load_launch, subset
+
+    spec = load_launch(STACK_FILE)
+    tricky = dataclasses.replace(
+        spec.service[1], args=["--set", 'model_path="a \\\\ b"', "x=[1, 2]"], env={"A": "1", "B C": 'q"'}
+    )
+    spec = dataclasses.replace(spec, service=[spec.service[0], tricky, *spec.service[2:]])
+    path = tmp_path / "dump.toml"
+    path.write_text(dump_launch(spec))
+    assert load_launch(path) == spec
+    robot = subset(spec, ["wbc", "router", "sim"])
+    assert [s.name for s in robot.service] == ["router", "sim", "wbc"]  # the stack's order
+    with pytest.raises(ValueError, match="not in the launch spec"):
+        subset(spec, ["sim", "cloud"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -170,6 +171,23 @@ def test_multicast_is_forced_off(tmp_path):
     cfg_file.write_text('{ mode: "peer", scouting: { multicast: { enabled: true } } }')
     cfg = load_zenoh_config(cfg_file, router="tcp/127.0.0.1:1")
     assert cfg.get_json("scouting/multicast/enabled") == "false"
+
+
+def test_router_env_points_blank_configs_only(tmp_path, monkeypatch):
+    """$DIGITNAV_ZENOH_ROUTER points the default config and the remote template (shared/zenoh/
+    remote.json5, endpoints left empty); a config with its own endpoints keeps them."""
+    from shared.transport import ENV_CONFIG, ENV_ROUTER, REMOTE_CONFIG
+
+    monkeypatch.setenv(ENV_ROUTER, "tcp/10.77.2.1:7447")
+    monkeypatch.delenv(ENV_CONFIG, raising=False)
+    assert json.loads(load_zenoh_config().get_json("connect/endpoints")) == ["tcp/10.77.2.1:7447"]
+    remote = load_zenoh_config(REMOTE_CONFIG)
+    assert json.loads(remote.get_json("connect/endpoints")) == ["tcp/10.77.2.1:7447"]
+    assert json.loads(remote.get_json("mode")) == "client"
+    assert json.loads(remote.get_json("scouting/gossip/enabled")) is False
+    own = tmp_path / "own.json5"
+    own.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:9"] } }')
+    assert json.loads(load_zenoh_config(own).get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
 
 
 def test_schema_of_parses_encodings():

@@ -27,6 +27,7 @@ and they stop in reverse order.
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 from shared.config import ConfigError, load_dataclass
@@ -91,4 +92,37 @@ def load_launch(path: str | Path) -> LaunchSpec:
     return spec
 
 
-__all__ = ["ConfigError", "LaunchSettings", "LaunchSpec", "ServiceSpec", "load_launch"]
+def _toml_value(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{json.dumps(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} into a launch file")
+
+
+def dump_launch(spec: LaunchSpec) -> str:
+    """The launch file that :func:`load_launch` reads back as ``spec`` (e.g. one host's share of
+    an episode's stack, run there with ``python -m tools.launch``)."""
+    lines = ["[launch]"]
+    lines += [f"{f.name} = {_toml_value(getattr(spec.launch, f.name))}" for f in dataclasses.fields(spec.launch)]
+    for svc in spec.service:
+        lines += ["", "[[service]]"]
+        lines += [f"{f.name} = {_toml_value(getattr(svc, f.name))}" for f in dataclasses.fields(svc)]
+    return "\n".join(lines) + "\n"
+
+
+def subset(spec: LaunchSpec, names: list[str] | tuple[str, ...]) -> LaunchSpec:
+    """The services named (in the spec's order): one host's part of a stack."""
+    missing = sorted(set(names) - {s.name for s in spec.service})
+    if missing:
+        raise ValueError(f"not in the launch spec: {missing}")
+    return dataclasses.replace(spec, service=[s for s in spec.service if s.name in names])
+
+
+__all__ = ["ConfigError", "LaunchSettings", "LaunchSpec", "ServiceSpec", "dump_launch", "load_launch", "subset"]

@@ -106,7 +106,7 @@ def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quie
         time.sleep(0.5)
         bus.close()
     extra = {topics.GOAL.key: goal_pub.sent, topics.events("launcher").key: launcher.events_sent}
-    return _account(out, last_diag, timeline, time.monotonic() - t0, goals_sent, len(falls), extra, stalls)
+    return account_recording(out, last_diag, timeline, time.monotonic() - t0, goals_sent, len(falls), extra, stalls)
 
 
 _interrupted = threading.Event()
@@ -118,7 +118,7 @@ def _interrupt(*_: object) -> None:
     _interrupted.set()
 
 
-def _recorded_counts(out: Path) -> tuple[Counter, list[str]]:
+def recorded_counts(out: Path) -> tuple[Counter, list[str]]:
     counts: Counter = Counter()
     files = sorted(str(p) for p in out.glob("*.mcap"))
     for f in files:
@@ -127,8 +127,11 @@ def _recorded_counts(out: Path) -> tuple[Counter, list[str]]:
     return counts, files
 
 
-def _account(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, stalls) -> SoakResult:
-    recorded, files = _recorded_counts(out)
+def account_recording(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, stalls) -> SoakResult:
+    """Every topic's messages published (the services' last diagnostics: ``sent:`` counters, plus
+    ``extra_sent`` from publishers without diagnostics) against those in the MCAP files in ``out``,
+    split into BLOCK-class losses (must be 0) and DROP-class ones. Also the two-host test's check."""
+    recorded, files = recorded_counts(out)
     ns = next((t.split("/")[0] for t in recorded), "")
     sent: Counter = Counter()
     publishers: dict[str, set] = defaultdict(set)
