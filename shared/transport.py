@@ -41,7 +41,7 @@ from google.protobuf import unknown_fields
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError, Message
 
-from shared import msgs
+from shared import clock_sync, msgs
 from shared.counters import Counters
 from shared.msgs.bounds import bounds_checker
 from shared.ordering import ACCEPT, DROP_REASON, RESTART, RESUME, StreamTable
@@ -643,6 +643,16 @@ class Bus:
         """Declare ``<ns>/alive/<name>``: others see it vanish when this process dies."""
         if self._token is None:
             self._token = self.session.liveliness().declare_token(self.key(liveliness_key(self.name)))
+            # ... and answer clock queries, so a process on another host can map our stamps
+            # into its own clock (shared/clock_sync.py)
+            self._closables.append(
+                clock_sync.answer(self.session, self.key(clock_sync.CLOCK_KEY.format(name=self.name)))
+            )
+
+    def clock_offset(self, service: str, samples: int = 16, timeout_s: float = 1.0) -> clock_sync.ClockOffset:
+        """``service``'s CLOCK_MONOTONIC relative to ours, from round trips (ValueError: no answer)."""
+        key = self.key(clock_sync.CLOCK_KEY.format(name=service))
+        return clock_sync.measure(self.session, key, service, samples, timeout_s)
 
     def watch_alive(self, callback: Callable[[str, bool], None], pattern: str = "*") -> Any:
         """``callback(service, alive)`` for every token under ``<ns>/alive/<pattern>`` (current ones included)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -179,3 +180,30 @@ def test_live_capture(router_endpoint: str, namespace: str, tmp_path: Path) -> N
     sc = next(c for c in rep["chains"] if c["name"] == "state->cmd")
     assert sc["end_to_end_us"]["n"] >= 190  # the tail may not have arrived before the capture ended
     assert 0 < sc["end_to_end_us"]["p50"] < 100_000
+
+
+def test_chains_across_two_clocks_use_the_clock_offsets() -> None:
+    """Planner and MPC on a host whose clock reads 1000 s more: with their offsets the chain's
+    durations are the true ones; without, a clock difference would pose as latency."""
+    shift = 1_000_000_000_000  # 1000 s
+    cfg = LatencyConfig(chains=[parse_chain("plan/path,plan:plan/step,plan:cmd/joint")])
+
+    def obs(t: int, rel: str, m, source: str) -> Observation:
+        m.header.source = source
+        return Observation(f"digit/{rel}", enc(type(m)), m.SerializeToString(), t)
+
+    path = header(msgs.Path(), T0 + shift)  # offboard stamps
+    step = header(msgs.StepCommand(), T0 + 3 * MS + shift, plan=T0 + shift)
+    cmd = header(msgs.JointCommand(), T0 + 10 * MS, plan=T0 + 3 * MS + shift)  # robot stamp
+    feed = [
+        obs(T0 + 2 * MS, "plan/path", path, "planner"),  # receive times: the observer, robot clock
+        obs(T0 + 5 * MS, "plan/step", step, "mpc"),
+        obs(T0 + 11 * MS, "cmd/joint", cmd, "wbc"),
+    ]
+    for end_time, e2e in (("stamp", 10 * MS), ("receive", 11 * MS)):
+        cfg = dataclasses.replace(cfg, end_time=end_time)
+        mapped = Analyzer("digit", cfg, clock_offsets={"planner": shift, "mpc": shift}).feed(feed).chain(cfg.chains[0])
+        assert mapped.end_to_end_ns.tolist() == [e2e]
+        assert [h.tolist() for h in mapped.hops_ns] == [[3 * MS], [7 * MS]]
+        naive = Analyzer("digit", cfg).feed(feed).chain(cfg.chains[0])  # chains still match on raw stamps
+        assert naive.end_to_end_ns.tolist() == [e2e - shift]

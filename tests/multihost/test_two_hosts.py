@@ -4,15 +4,21 @@ recorder gets every BLOCK-class message. Skipped, saying why, where namespaces c
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from shared.mcap_io import McapFile
 from tests.multihost import netns
 from tests.multihost.harness import LinkSettings, TwoHostStack
 from tools.demo.episode import EpisodeSpec
+from tools.latency.__main__ import mcap_observations
+from tools.latency.analysis import Analyzer
+from tools.latency.config import LatencyConfig, parse_chain
 from tools.soak.__main__ import account_recording
 
 pytestmark = pytest.mark.slow
@@ -43,11 +49,17 @@ def test_robot_walks_to_its_goal_across_two_hosts(hosts, tmp_path: Path) -> None
     stack = TwoHostStack(hosts, spec, tmp_path / "two", link)
     try:
         stack.start()
+        # the observer shares the robot's clock; the offboard host's reads 1000 s more
+        clocks = {s: stack.bus.clock_offset(s) for s in ("sim", "wbc", "recorder", "planner", "mpc")}
         ok = stack.run_until(reached(stack.goal, stack.tolerance), timeout_s=300.0)
         m = stack.monitor
         where = f"robot at {m.robot_xy[-1][1:] if m.robot_xy else None}, sim t {m.elapsed():.1f} s"
     finally:
         stack.stop()
+    for s in ("sim", "wbc"):
+        assert abs(clocks[s].offset_ns) <= clocks[s].rtt_ns // 2 + 1, clocks[s]
+    for s in ("recorder", "planner", "mpc"):  # through the relay: within half a round trip of 1000 s
+        assert abs(clocks[s].offset_ns - 1000e9) <= clocks[s].rtt_ns // 2 + 1, clocks[s]
     assert m.falls == 0, where
     assert ok, f"goal {stack.goal} not reached: {where}"
     assert m.min_dist > 0.55, "a collision"
@@ -62,4 +74,43 @@ def test_robot_walks_to_its_goal_across_two_hosts(hosts, tmp_path: Path) -> None
     # the offboard clock runs 1000 s ahead: a stamp compared across hosts would have made the
     # planner see the robot as stale forever (no paths) or the WBC drop every command
     assert stack.counters("wbc").get("step_commands_applied", 0) > 10
+    # latency from the offboard recording (its log times: the recorder's clock), every stamp
+    # mapped into that clock; without the offsets the same chains are off by the 1000 s
+    ref = clocks["recorder"].offset_ns
+    offsets = {s: c.offset_ns - ref for s, c in clocks.items()}
+    figures = chain_latencies(res.mcap_files, stack.namespace, offsets)
+    naive = chain_latencies(res.mcap_files, stack.namespace, {})
+    for name, (p50, p99, n) in figures.items():
+        assert n > 5 and 0 < p50 <= p99 < 1e9, (name, figures[name])  # under a second, positive
+    assert abs(naive["path->step->cmd"][0]) > 900e9  # the clock gap, not a latency
+    sim_lat = next(lat for lat in m.diag["sim"].latencies if lat.name == "state->cmd")
+    report = {
+        "link": link.describe(),
+        "clock offsets ms (to the robot)": {s: round(c.offset_ns / 1e6, 3) for s, c in clocks.items()},
+        "state->cmd on the robot (sim-measured) p50 / p99 us": (sim_lat.p50_us, sim_lat.p99_us),
+        **{f"{k} p50 / p99 ms": (round(v[0] / 1e6, 2), round(v[1] / 1e6, 2)) for k, v in figures.items()},
+        "lost block / drop": (res.lost_block, res.lost_drop),
+        "relay": {"chunks": stack.relay.chunks, "stalls": stack.relay.stalls},
+    }
+    (tmp_path / "two" / "figures.json").write_text(json.dumps(report, indent=1))
+    print(json.dumps(report, indent=1))
     assert math.isfinite(m.min_dist)
+
+
+def chain_latencies(files: list[str], namespace: str, offsets: dict[str, int]) -> dict[str, tuple]:
+    """p50, p99 (ns) and count of the end-to-end chains across the link, from the recording."""
+    chains = [
+        parse_chain("plan/path,plan:plan/step,plan:cmd/joint"),  # planner (offboard) -> torque (robot)
+        parse_chain("state/robot,cause:gait/status,cause:plan/step"),  # robot -> MPC (offboard)
+    ]
+    names = ("path->step->cmd", "state->gait->step")
+    cfg = LatencyConfig(chains=chains, end_time="stamp")
+    an = Analyzer(namespace, cfg, offsets)
+    for f in files:
+        with McapFile(f) as mf:
+            an.feed(mcap_observations(mf))
+    out = {}
+    for name, c in zip(names, chains):
+        e2e = an.chain(c).end_to_end_ns
+        out[name] = (float(np.percentile(e2e, 50)), float(np.percentile(e2e, 99)), len(e2e)) if len(e2e) else (0, 0, 0)
+    return out

@@ -3,7 +3,9 @@
     python -m tools.latency --mcap FILE.mcap [--namespace NS] [--json] [--png OUT.png | --no-png]
     python -m tools.latency --live --namespace NS --duration S [--router EP]
     options: --chain 'state/robot -> cmd/joint' (repeatable; replaces the configured chains),
-             --config TOML, --end-time receive|stamp
+             --config TOML, --end-time receive|stamp,
+             --clock-offset SERVICE=NS (repeat) / --sync-clocks (live): services on another host,
+             whose stamps are another clock (shared/clock_sync.py; chains then use mapped stamps)
 
 Exit status: 0 report written, 1 unreadable input (one line on stderr), 2 usage/config error.
 """
@@ -41,6 +43,18 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", action="store_true", help="print the report as JSON")
     ap.add_argument("--png", type=Path, default=None, help="histogram PNG path (default next to the input)")
     ap.add_argument("--no-png", action="store_true")
+    ap.add_argument(
+        "--clock-offset",
+        action="append",
+        default=[],
+        metavar="SERVICE=NS",
+        help="that service's CLOCK_MONOTONIC minus the receive clock's, for a service on another host (repeat)",
+    )
+    ap.add_argument(
+        "--sync-clocks",
+        action="store_true",
+        help="live: measure every alive service's clock offset first (round trips, shared/clock_sync.py)",
+    )
     ap.add_argument("--zenoh-config", default=None)
     ap.add_argument("--router", default=None)
     return ap
@@ -61,11 +75,35 @@ def infer_namespace(f: McapFile) -> str:
     return max(heads, key=heads.get) if heads else "digit"
 
 
-def capture_live(args: argparse.Namespace, namespace: str) -> list[Observation]:
+def parse_offsets(items: list[str]) -> dict[str, int]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            out[name] = int(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name:
+            raise ValueError(f"--clock-offset: expected SERVICE=NANOSECONDS, got {item!r}")
+    return out
+
+
+def capture_live(args: argparse.Namespace, namespace: str, offsets: dict[str, int] | None = None) -> list[Observation]:
+    """Capture for ``args.duration``; with ``--sync-clocks`` first fill ``offsets`` for every
+    alive service (those that do not answer are left out and said so)."""
     captured: list[Observation] = []
     lock = threading.Lock()
     now = time.monotonic_ns
     bus = Bus("latency", namespace=namespace, config=args.zenoh_config, router=args.router)
+    if args.sync_clocks and offsets is not None:
+        for service in sorted(bus.alive_services()):
+            try:
+                off = bus.clock_offset(service)
+            except ValueError as exc:
+                print(f"latency: {exc}", file=sys.stderr)
+                continue
+            offsets[service] = off.offset_ns
+            print(f"clock {service}: {off.offset_ns / 1e6:+.3f} ms (+- {off.rtt_ns / 2e6:.3f} ms)", file=sys.stderr)
 
     def on_sample(sample) -> None:  # noqa: ANN001 - zenoh.Sample
         obs = Observation(str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes(), now())
@@ -91,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = dataclasses.replace(cfg, end_time=args.end_time)
         if args.live and not (args.duration > 0 and math.isfinite(args.duration)):
             raise ValueError(f"--duration must be > 0, got {args.duration}")
+        offsets = parse_offsets(args.clock_offset)
     except (ConfigError, ValueError) as exc:
         print(f"latency: {exc}", file=sys.stderr)
         return 2
@@ -98,12 +137,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.mcap:
             with McapFile(args.mcap) as f:
                 namespace = args.namespace or infer_namespace(f)
-                an = Analyzer(namespace, cfg).feed(mcap_observations(f))
+                an = Analyzer(namespace, cfg, offsets).feed(mcap_observations(f))
             source = str(args.mcap)
             default_png = args.mcap.with_suffix(".latency.png")
         else:
             namespace = (args.namespace or "digit").strip("/")
-            an = Analyzer(namespace, cfg).feed(capture_live(args, namespace))
+            observed = capture_live(args, namespace, offsets)
+            an = Analyzer(namespace, cfg, offsets).feed(observed)
             source = f"live {args.duration:g} s"
             default_png = Path("logs") / f"latency_{namespace}_{time.strftime('%Y-%m-%d_%H-%M-%S')}.png"
     except McapReadError as exc:

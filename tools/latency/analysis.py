@@ -67,6 +67,7 @@ class TopicSeries:
     cause: list[int] = dataclasses.field(default_factory=list)
     plan: list[int] = dataclasses.field(default_factory=list)
     time: list[int] = dataclasses.field(default_factory=list)
+    local: list[int] = dataclasses.field(default_factory=list)  # stamp in the reference clock
 
 
 @dataclasses.dataclass
@@ -95,7 +96,12 @@ class ChainResult:
 class Analyzer:
     """Feed observations, then ``report()``."""
 
-    def __init__(self, namespace: str, cfg: LatencyConfig) -> None:
+    def __init__(self, namespace: str, cfg: LatencyConfig, clock_offsets: dict[str, int] | None = None) -> None:
+        """``clock_offsets``: publisher (header source) -> its CLOCK_MONOTONIC minus the reference
+        clock's (the receive / log times'), for services on another host (shared/clock_sync.py).
+        Chains still match on the raw stamps; durations use the stamps mapped into the reference
+        clock. A source not listed shares the reference clock."""
+        self.clock_offsets = dict(clock_offsets or {})
         self.namespace = namespace.strip("/")
         self.prefix = self.namespace + "/"
         self.cfg = cfg
@@ -138,13 +144,15 @@ class Analyzer:
             if rel in self.chain_topics:
                 self._drop(rel, "bad_header")
             return
-        self.delays[rel].append(obs.time_ns - h.stamp_ns)
+        local = h.stamp_ns - self.clock_offsets.get(h.source, 0)
+        self.delays[rel].append(obs.time_ns - local)
         if rel in self.chain_topics:
             s = self.series[rel]
             s.stamp.append(h.stamp_ns)
             s.cause.append(h.cause_stamp_ns)
             s.plan.append(h.plan_stamp_ns)
             s.time.append(obs.time_ns)
+            s.local.append(local)
 
     def _add_diag(self, rel: str, schema: str | None, obs: Observation) -> None:
         if schema != DIAG_SCHEMA:
@@ -183,21 +191,21 @@ class Analyzer:
         e2e: list[int] = []
         hops: list[list[int]] = [[] for _ in kinds]
         end_by_time = self.cfg.end_time == "receive"
-        for stamp0 in start.stamp:
-            stamp = stamp0
+        for stamp0, local0 in zip(start.stamp, start.local):
+            stamp, local = stamp0, local0
             hop_vals: list[int] = []
             j = -1
             for k, uses in enumerate(first_use):
                 j = uses.get(stamp, -1)
                 if j < 0:
                     break
-                nxt = self.series[c.topics[k + 1]].stamp[j]
-                hop_vals.append(nxt - stamp)
-                stamp = nxt
+                down = self.series[c.topics[k + 1]]
+                hop_vals.append(down.local[j] - local)
+                stamp, local = down.stamp[j], down.local[j]
             else:
                 last = self.series[c.topics[-1]]
-                end = last.time[j] if end_by_time else last.stamp[j]
-                e2e.append(end - stamp0)
+                end = last.time[j] if end_by_time else last.local[j]
+                e2e.append(end - local0)
                 for k, v in enumerate(hop_vals):
                     hops[k].append(v)
         return ChainResult(
