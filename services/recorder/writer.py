@@ -41,12 +41,18 @@ class _Channel:
 
 
 #: the writer's counts, present (at 0) from the start so the diagnostics always list them
+MAX_GAP = 1_000_000  # a larger seq jump is no loss this recorder could have seen (forged / corrupt)
+MAX_GAPS_KEPT = 10_000  # gap records kept in memory (counts are always kept)
+MAX_GAPS_LISTED = 100  # gap records in a file's metadata
+GAPS_METADATA = "digitnav.recorder.gaps"
 WRITER_COUNTERS = (
     "written",
     "bytes_in",
     "unknown_schema",
     "non_protobuf",
     "bad_header",
+    "missed",  # messages a publisher sent that never arrived: gaps in its header sequence
+    "seq_jumps",  # sequence jumps too large to be losses (a forged or corrupt seq): not counted as missed
     "write_errors",
     "files",
     "batches",  # batch/<key> messages unpacked into their items
@@ -87,6 +93,10 @@ class LogWriter:
         self._schemas: dict[str, int] = {}
         self._file_start_ns = 0
         self._file_messages = 0
+        #: (key, publisher) -> last header seq; and what went missing: (key, publisher) -> messages
+        self._last_seq: dict[tuple[str, str], int] = {}
+        self.missed_by_stream: dict[tuple[str, str], int] = {}
+        self.gaps: list[tuple[str, str, int, int, int]] = []  # key, publisher, first missing seq, count, recv_ns
         cfg.output_dir.mkdir(parents=True, exist_ok=True)
         self._open()
 
@@ -133,6 +143,8 @@ class LogWriter:
         try:
             if final_counters:
                 self._writer.add_metadata("digitnav.recorder", {k: str(v) for k, v in final_counters.items()})
+            if self.missed_by_stream:
+                self._writer.add_metadata(GAPS_METADATA, self.gap_summary())
             self._writer.finish()
             self._fh.flush()
             if self.cfg.fsync:
@@ -222,6 +234,7 @@ class LogWriter:
             else:
                 publish_ns = h.stamp_ns
                 seq = h.seq & 0xFFFFFFFF
+                self._track(key, h.source, h.seq, recv_ns)
         elif ch.kind == "unknown_schema":
             c.inc("unknown_schema")
         elif ch.kind == "non_protobuf":
@@ -231,6 +244,31 @@ class LogWriter:
         self._file_messages += 1
         c.inc("written")
         c.inc("bytes_in", len(payload))
+
+    def _track(self, key: str, source: str, seq: int, recv_ns: int) -> None:
+        """Count what a gap in one publisher's sequence says was lost before it reached us.
+        A lower seq is that publisher restarted (or a replay): the stream starts again."""
+        stream = (key, source)
+        last = self._last_seq.get(stream)
+        self._last_seq[stream] = seq
+        if last is None or seq <= last + 1:
+            return
+        missing = seq - last - 1
+        if missing > MAX_GAP:
+            self.counters.inc("seq_jumps")
+            return
+        self.counters.inc("missed", missing)
+        self.missed_by_stream[stream] = self.missed_by_stream.get(stream, 0) + missing
+        if len(self.gaps) < MAX_GAPS_KEPT:
+            self.gaps.append((key, source, last + 1, missing, recv_ns))
+
+    def gap_summary(self) -> dict[str, str]:
+        """MCAP metadata ``digitnav.recorder.gaps``: per stream, the messages that never arrived,
+        and the first gaps (first missing seq x count @ the receive time of the one after)."""
+        out = {f"{key} from {src or '?'}": str(n) for (key, src), n in sorted(self.missed_by_stream.items())}
+        for i, (key, src, first, n, recv_ns) in enumerate(self.gaps[:MAX_GAPS_LISTED]):
+            out[f"gap {i:03d}"] = f"{key} from {src or '?'}: seq {first} x {n} before log_time {recv_ns}"
+        return out
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS (survives a process kill)."""

@@ -7,11 +7,13 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from shared import msgs
 from shared.mcap_io import McapFile
 from tests.multihost import netns
 from tests.multihost.harness import LinkSettings, TwoHostStack
@@ -114,3 +116,65 @@ def chain_latencies(files: list[str], namespace: str, offsets: dict[str, int]) -
         e2e = an.chain(c).end_to_end_ns
         out[name] = (float(np.percentile(e2e, 50)), float(np.percentile(e2e, 99)), len(e2e)) if len(e2e) else (0, 0, 0)
     return out
+
+
+def test_offboard_link_down_for_2_s_robot_holds_then_planning_rejoins(hosts, tmp_path: Path) -> None:
+    """The link drops for 2 s mid-walk (every connection reset, new ones refused): the robot,
+    left without step commands, walks in place or stands and does not fall; the offboard
+    services reconnect by themselves and the robot walks on to its goal; the recorder (offboard)
+    says what it missed."""
+    spec = EpisodeSpec(scenario="ci_short", mode="lockstep", time_limit_s=60.0, record=True)
+    stack = TwoHostStack(hosts, spec, tmp_path / "two", LinkSettings())
+    outage_s = 2.0
+    try:
+        stack.start()
+        m = stack.monitor
+        assert stack.run_until(lambda mon: len(mon.footsteps) >= 6, timeout_s=200.0), "never walked"
+        steps_before = len(m.step_cmds)
+        t_cut_sim = m.t_last
+        stack.relay.reset(outage_s)
+        t_cut = time.monotonic()
+        time.sleep(outage_s)
+        # rejoined: a step command the MPC computed after the link came back reaches the robot
+        rejoined = stack.run_until(
+            lambda mon: any(t > t_cut_sim + 0.5 for t, _, _ in mon.step_cmds[steps_before:]), 60.0
+        )
+        rejoin_s = time.monotonic() - t_cut - outage_s
+        modes = list(m.gait_modes)
+        ok = stack.run_until(reached(stack.goal, stack.tolerance), timeout_s=300.0)
+    finally:
+        stack.stop()
+    assert m.falls == 0
+    assert rejoined, "the planning layers never came back"
+    # during the outage the robot got no new step commands and fell back on its own
+    held = [mode for t, mode in modes if t_cut_sim < t < t_cut_sim + outage_s + 1.0]
+    held += [mode for t, mode in modes if t <= t_cut_sim][-1:]  # the mode it was in when the link fell
+    assert ok, "goal not reached after the link came back"
+    rec = stack.counters("recorder")
+    # the WBC's own rule (arrival time on its host, no cross-host stamp): the last command aged
+    # out, the controller walked in place
+    assert stack.counters("wbc").get("step_command_stale", 0) >= 1
+    window = [v for t, v in m.com_speed if t_cut_sim + 1.5 < t < t_cut_sim + outage_s + 1.5]
+    figures = {
+        "CoM speed m/s at the link cut / lowest in the outage": (
+            round(next((v for t, v in reversed(m.com_speed) if t <= t_cut_sim), 0.0), 2),
+            round(min(window), 2) if window else None,
+        ),
+        "wbc step_command_stale": stack.counters("wbc").get("step_command_stale", 0),
+        "outage_s": outage_s,
+        "rejoin_after_link_up_s": round(rejoin_s, 2),
+        "gait modes during the outage": sorted({msgs_name(mode) for mode in held}),
+        "recorder missed": rec.get("missed", 0),
+        "relay resets / refused": (stack.relay.resets, stack.relay.refused),
+    }
+    print(json.dumps(figures, indent=1))
+    (tmp_path / "two" / "disconnect.json").write_text(json.dumps(figures, indent=1))
+    assert rec.get("missed", 0) > 0, "the recorder saw no gap: was the link really down?"
+    gaps = {}
+    for f in sorted((tmp_path / "two" / "recording").glob("*.mcap")):
+        gaps.update(McapFile(f).metadata().get("digitnav.recorder.gaps", {}))
+    assert any("state/robot" in k for k in gaps), gaps
+
+
+def msgs_name(mode: int) -> str:
+    return msgs.GaitMode.Name(mode)

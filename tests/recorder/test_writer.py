@@ -241,3 +241,22 @@ def test_a_batch_is_written_as_its_items_on_their_own_topic(tmp_path: Path) -> N
     assert states[0].schema_name == "digitnav.RobotState"
     assert [m.topic for m in got if m.topic != "digit/state/robot"] == ["digit/batch/state/robot"] * 2
     assert w.counters["batches"] == 1 and w.counters["bad_batch"] == 2 and w.counters["written"] == 7
+
+
+def test_sequence_gaps_say_what_never_arrived(tmp_path: Path) -> None:
+    """A gap in one publisher's header sequence is counted as missed and listed in the file; a
+    restart (lower seq) starts the stream again; a forged jump is counted apart, not as loss."""
+    w = LogWriter(cfg_for(tmp_path), "digit")
+    for seq in (1, 2, 3, 7, 8):  # 4, 5, 6 lost on the way
+        w.write("digit/state/robot", state_bytes(seq, 1000 + seq), ENC_STATE, 2000 + seq)
+    for seq in (1, 2, 4):  # the publisher restarted, then lost 3
+        w.write("digit/state/robot", state_bytes(seq, 5000 + seq), ENC_STATE, 6000 + seq)
+    w.write("digit/state/robot", state_bytes(4 + 10**9, 9000, 1), ENC_STATE, 9001)  # an attacker's seq
+    c = w.counters.as_dict()
+    assert c["missed"] == 4 and c["seq_jumps"] == 1 and c["written"] == 9
+    assert w.missed_by_stream == {("digit/state/robot", "sim"): 4}
+    w.close({"written": c["written"]})
+    meta = McapFile(w.files[0]).metadata()["digitnav.recorder.gaps"]
+    assert meta["digit/state/robot from sim"] == "4"
+    assert meta["gap 000"] == "digit/state/robot from sim: seq 4 x 3 before log_time 2007"
+    assert meta["gap 001"].startswith("digit/state/robot from sim: seq 3 x 1")

@@ -240,6 +240,7 @@ class EpisodeMonitor:
         self.people: dict[int, list[tuple[float, float, float]]] = {}
         self.paths: list[tuple[float, np.ndarray]] = []
         self.footsteps: list[tuple[float, float, float]] = []
+        self.gait_modes: list[tuple[float, int]] = []  # (t, mode) at every change of the WBC's gait mode
         self.step_cmds: list[tuple[float, float, float]] = []  # t, v, dtheta
         self.com_speed: list[tuple[float, float]] = []
         self.saturation: list[float] = []
@@ -294,6 +295,8 @@ class EpisodeMonitor:
 
     def _on_gait(self, g: msgs.GaitStatus) -> None:
         t = g.header.sim_time_s
+        if not self.gait_modes or self.gait_modes[-1][1] != g.mode:
+            self.gait_modes.append((t, g.mode))
         if len(g.com_velocity_mps) == 3:
             self.com_speed.append((t, math.hypot(g.com_velocity_mps[0], g.com_velocity_mps[1])))
         self.saturation.append(g.torque_saturation)
