@@ -81,6 +81,7 @@ class GaitStatus:
     law_fallbacks: int = 0  # ticks the QP re-solved because the passivity law saturated (config)
     turn_clamps: int = 0  # step commands cut by the turn envelope (AlipConfig.turn_*)
     speed_clamps: int = 0  # step commands whose speed change was cut (AlipConfig.max_speed_change_mps)
+    steps_without_command: int = 0  # walking steps taken in place: no step command for them
 
 
 class WalkingController:
@@ -104,6 +105,7 @@ class WalkingController:
         self.fallback_ticks = 0
         self.turn_clamps = 0  # step commands whose heading change the turn envelope cut
         self.speed_clamps = 0  # step commands whose speed change AlipConfig.max_speed_change_mps cut
+        self.steps_without_command = 0  # steps walked in place: no step command arrived for them
         self._applied_law: QpLaw | PassivityWBC = self.law
         self.joint_guard = JointSpeedGuard(cfg.joint_limits)
         #: the base state from the IMU and the encoders (step_sensors; estimator.py)
@@ -379,6 +381,7 @@ class WalkingController:
             self.heading_des += max(-lim, min(lim, dtheta))
         else:
             v_cmd = 0.0  # no command for this step: walk in place
+            self.steps_without_command += 1
         self._v_cmd_prev_step = self._v_cmd_step
         self._v_cmd_step = v_cmd
         stance = gait.stance
@@ -540,6 +543,7 @@ class WalkingController:
         st.step_retimes = self.step_retimes
         st.turn_clamps = self.turn_clamps
         st.speed_clamps = self.speed_clamps
+        st.steps_without_command = self.steps_without_command
 
 
 __all__ = ["WalkingController", "GaitStatus", "StepRecord", "LEFT", "RIGHT"]

@@ -380,6 +380,7 @@ class WbcService(Service):
             "law_fallbacks": st.law_fallbacks,
             "turn_clamps": st.turn_clamps,
             "speed_clamps": st.speed_clamps,
+            "steps_without_command": st.steps_without_command,
             "steps": st.step_count,
             "saturated_joints": st.saturated_joints,
         }

@@ -151,16 +151,17 @@ def test_offboard_link_down_for_2_s_robot_holds_then_planning_rejoins(hosts, tmp
     held += [mode for t, mode in modes if t <= t_cut_sim][-1:]  # the mode it was in when the link fell
     assert ok, "goal not reached after the link came back"
     rec = stack.counters("recorder")
-    # the WBC's own rule (arrival time on its host, no cross-host stamp): the last command aged
-    # out, the controller walked in place
-    assert stack.counters("wbc").get("step_command_stale", 0) >= 1
+    # the robot side on its own: with no step command for a step the controller walks it in place
+    # (and stands after step_command_timeout_s, by arrival time on its own host)
+    assert stack.counters("wbc").get("steps_without_command", 0) >= 1
     window = [v for t, v in m.com_speed if t_cut_sim + 1.5 < t < t_cut_sim + outage_s + 1.5]
     figures = {
         "CoM speed m/s at the link cut / lowest in the outage": (
             round(next((v for t, v in reversed(m.com_speed) if t <= t_cut_sim), 0.0), 2),
             round(min(window), 2) if window else None,
         ),
-        "wbc step_command_stale": stack.counters("wbc").get("step_command_stale", 0),
+        "steps walked in place (no command)": stack.counters("wbc").get("steps_without_command", 0),
+        "sim seconds without a step command": round(gap_sim_s(m.step_cmds, t_cut_sim), 2),
         "outage_s": outage_s,
         "rejoin_after_link_up_s": round(rejoin_s, 2),
         "gait modes during the outage": sorted({msgs_name(mode) for mode in held}),
@@ -174,6 +175,12 @@ def test_offboard_link_down_for_2_s_robot_holds_then_planning_rejoins(hosts, tmp
     for f in sorted((tmp_path / "two" / "recording").glob("*.mcap")):
         gaps.update(McapFile(f).metadata().get("digitnav.recorder.gaps", {}))
     assert any("state/robot" in k for k in gaps), gaps
+
+
+def gap_sim_s(step_cmds: list[tuple[float, float, float]], after: float) -> float:
+    """The longest wait for a step command after ``after`` (simulation seconds)."""
+    t = [c[0] for c in step_cmds if c[0] >= after - 1.0]
+    return max((b - a for a, b in zip(t, t[1:])), default=0.0)
 
 
 def msgs_name(mode: int) -> str:
