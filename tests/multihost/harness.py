@@ -15,6 +15,7 @@ robot's sim and WBC, so sim time 0 finds the planning layers up (as EpisodeSpec.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import signal
 import socket
@@ -23,8 +24,11 @@ import sys
 import time
 from pathlib import Path
 
+import json5
+
 from shared import msgs, topics
 from shared.transport import ENV_CONFIG, ENV_NAMESPACE, ENV_ROUTER, REMOTE_CONFIG, Bus
+from shared.zenoh.secure.make_credentials import Credentials, generate, write_private
 from tests.multihost.netns import RELAY_IP, ROBOT_IP, TwoHosts
 from tests.multihost.relay import Relay
 from tools.demo.episode import EpisodeMonitor, EpisodeSpec, build_launch
@@ -58,8 +62,14 @@ class TwoHostStack:
         out: Path,
         link: LinkSettings | None = None,
         clock_shift_s: float = 1000.0,
+        secure: bool = False,
     ) -> None:
+        """``secure``: docs/SECURITY.md's mode across the hosts: one enforcing router (ACL +
+        passwords + mutual TLS) on the robot, every service and both launchers its clients with
+        their own identity, the offboard ones dialling the router's link address via the relay."""
         self.hosts, self.spec, self.out = hosts, spec, out
+        self.secure = secure
+        self.creds: Credentials | None = None
         self.link = link or LinkSettings()
         self.clock_shift_s = clock_shift_s
         self.namespace = f"two{os.getpid()}"
@@ -74,11 +84,17 @@ class TwoHostStack:
     # ------------------------------------------------------------------ launch files
     def _files(self) -> dict[str, Path]:
         launch = build_launch(self.spec, PORT, self.out / "recording", self.goal, self.tolerance)
-        router = next(s for s in launch.service if s.name == "router")
-        router = dataclasses.replace(
-            router, args=["--listen", f"tcp/127.0.0.1:{PORT}", "--listen", f"tcp/{ROBOT_IP}:{PORT}"]
-        )
-        launch = dataclasses.replace(launch, service=[router if s.name == "router" else s for s in launch.service])
+        services = []
+        for svc in launch.service:
+            if svc.name == "router":
+                args = ["--listen", f"tcp/127.0.0.1:{PORT}", "--listen", f"tcp/{ROBOT_IP}:{PORT}"]
+                if self.creds is not None:  # the enforcing router: endpoints and TLS in its config
+                    args = ["--config", str(self.creds.router_config)]
+                svc = dataclasses.replace(svc, args=args)
+            elif self.creds is not None:  # each service logs in as itself
+                svc = dataclasses.replace(svc, env={**svc.env, ENV_CONFIG: str(self.creds.client_config(svc.name))})
+            services.append(svc)
+        launch = dataclasses.replace(launch, service=services)
         parts = {
             "router": subset(launch, ["router"]),
             "offboard": subset(launch, list(OFFBOARD_SERVICES)),
@@ -94,6 +110,9 @@ class TwoHostStack:
         env = dict(os.environ, OMP_NUM_THREADS="1")
         env[ENV_NAMESPACE] = self.namespace
         env.pop(ENV_CONFIG, None)
+        if self.creds is not None:  # the launcher's own login, dialling its host's route
+            env[ENV_CONFIG] = str(self._launcher_config(offboard))
+            return env
         if offboard:
             env[ENV_CONFIG] = str(REMOTE_CONFIG)
             env[ENV_ROUTER] = f"tcp/{RELAY_IP}:{PORT}"
@@ -112,9 +131,33 @@ class TwoHostStack:
             cmd, env=self._env(offboard), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
         )
 
+    def _credentials(self) -> Credentials:
+        offboard = {name: f"tcp/{RELAY_IP}:{PORT}" for name in OFFBOARD_SERVICES}
+        return generate(
+            self.out / "creds",
+            namespace=self.namespace,
+            router=f"tcp/127.0.0.1:{PORT}",
+            listen=[f"tcp/127.0.0.1:{PORT}", f"tcp/{ROBOT_IP}:{PORT}"],
+            clients={**offboard, "monitor": f"tcp/{ROBOT_IP}:{PORT}"},
+            tls=True,
+        )
+
+    def _launcher_config(self, offboard: bool) -> Path:
+        """The launcher identity has one config; the offboard launcher's copy dials the relay."""
+        base = self.creds.client_config("launcher")
+        if not offboard:
+            return base
+        tree = json5.loads(base.read_text())
+        tree["connect"]["endpoints"] = [f"tls/{RELAY_IP}:{PORT}"]
+        path = base.with_name("launcher-offboard.json5")
+        write_private(path, json.dumps(tree, indent=1))
+        return path
+
     # ------------------------------------------------------------------ lifecycle
     def start(self, timeout_s: float = 150.0) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
+        if self.secure:
+            self.creds = self._credentials()
         files = self._files()
         l = self.link
         self.relay = Relay(
@@ -122,7 +165,10 @@ class TwoHostStack:
         )
         self._launch("router", files["router"], self.hosts.robot, offboard=False)
         self._wait_port(ROBOT_IP, PORT, 20.0)
-        self.bus = Bus("observer", namespace=self.namespace, config=REMOTE_CONFIG, router=f"tcp/{ROBOT_IP}:{PORT}")
+        if self.creds is not None:  # an operator's tool: the monitor identity, straight to the robot
+            self.bus = Bus("monitor", namespace=self.namespace, config=self.creds.client_config("monitor"))
+        else:
+            self.bus = Bus("observer", namespace=self.namespace, config=REMOTE_CONFIG, router=f"tcp/{ROBOT_IP}:{PORT}")
         self.monitor = EpisodeMonitor(self.bus, self.goal, self.tolerance)
         self._launch("offboard", files["offboard"], self.hosts.offboard, offboard=True)
         self._wait_diag(OFFBOARD_SERVICES, timeout_s)

@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared import msgs
+from shared import msgs, topics
 from shared.mcap_io import McapFile
+from shared.transport import Bus
 from tests.multihost import netns
 from tests.multihost.harness import LinkSettings, TwoHostStack
 from tools.demo.episode import EpisodeSpec
@@ -185,3 +186,33 @@ def gap_sim_s(step_cmds: list[tuple[float, float, float]], after: float) -> floa
 
 def msgs_name(mode: int) -> str:
     return msgs.GaitMode.Name(mode)
+
+
+def test_secure_mode_across_the_two_hosts(hosts, tmp_path: Path) -> None:
+    """docs/SECURITY.md across the link: one enforcing router on the robot (ACL, passwords,
+    mutual TLS, its certificate naming both addresses it is dialled by), every service and
+    launcher logged in as itself. The robot walks to its goal; a planner login that tries to
+    command steps through the link is refused by the router; the recorder misses nothing."""
+    spec = EpisodeSpec(scenario="ci_short", mode="lockstep", time_limit_s=40.0, record=True)
+    stack = TwoHostStack(hosts, spec, tmp_path / "two", LinkSettings(), secure=True)
+    forged: list[msgs.StepCommand] = []
+    try:
+        stack.start()
+        assert stack.creds.router_endpoint.startswith("tls/")
+        stack.bus.subscribe(topics.STEP_COMMAND, lambda s: forged.append(s) if s.header.source == "forger" else None)
+        offset = stack.bus.clock_offset("planner")  # the ACL lets the monitor ask clocks
+        # the planner's own credentials, through the relay, publishing what only the MPC may
+        with Bus("forger", namespace=stack.namespace, config=stack.creds.client_config("planner")) as rogue:
+            pub = rogue.publisher(topics.STEP_COMMAND)
+            for _ in range(20):
+                pub.publish(msgs.StepCommand(sagittal_velocity_mps=1.3))
+                time.sleep(0.05)
+        ok = stack.run_until(reached(stack.goal, stack.tolerance), timeout_s=300.0)
+        m = stack.monitor
+    finally:
+        stack.stop()
+    assert ok and m.falls == 0
+    assert forged == [], "the router let a planner login put plan/step"
+    assert abs(offset.offset_ns - 1000e9) <= offset.rtt_ns // 2 + 1
+    res = account_recording(tmp_path / "two" / "recording", dict(m.diag), {}, m.elapsed(), 1, 0, {}, {})
+    assert res.lost_block == 0, [r for r in res.topics if r["lost"] and r["delivery"] == "block"]

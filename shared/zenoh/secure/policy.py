@@ -14,7 +14,11 @@ Rules per identity (flow seen from the router):
 - ``declare_subscriber`` egress on its ``discovery`` keys: the identity learns
   *which* keys have subscribers (metadata, no data). Without it a client never
   sends the put at all (zenoh filters writes on the sending side); with it
-  the router is the one that refuses, which is what tests/security checks.
+  the router is the one that refuses, which is what tests/security checks;
+- ``declare_queryable`` / ``reply`` ingress and ``query`` egress on
+  ``{ns}/clock/<name>``: it answers clock queries (shared/clock_sync.py), its own only;
+- ``queries_clocks``: ``query`` ingress and ``reply`` egress on ``{ns}/clock/*``, for
+  the tools that map another host's stamps into their clock (monitor, launcher).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ class Identity:
     watches_alive: tuple[str, ...] = ()  # liveliness subscriptions (launcher, monitor)
     token_ns: str = NS  # namespace of its own liveliness token / diag / events
     discovery: tuple[str, ...] = (f"{NS}/**", f"{REPLAY}/**")
+    queries_clocks: bool = False
 
     def own(self, kind: str) -> str:
         return f"{self.token_ns}/{kind}/{self.name}"
@@ -75,8 +80,8 @@ IDENTITIES: tuple[Identity, ...] = (
         token_ns=REPLAY,
     ),
     # the launcher supervises: liveliness tokens and heartbeats of every service
-    Identity("launcher", (), _ns("health/*"), _ns("alive/*")),
-    Identity("monitor", (), (f"{NS}/**", f"{REPLAY}/**"), (f"{NS}/alive/*", f"{REPLAY}/alive/*")),
+    Identity("launcher", (), _ns("health/*"), _ns("alive/*"), queries_clocks=True),
+    Identity("monitor", (), (f"{NS}/**", f"{REPLAY}/**"), (f"{NS}/alive/*", f"{REPLAY}/alive/*"), queries_clocks=True),
 )
 
 BY_NAME: dict[str, Identity] = {i.name: i for i in IDENTITIES}
@@ -106,7 +111,13 @@ def identity_rules(ident: Identity, namespace: str, replay_namespace: str) -> li
         _rule(f"{n}-put", ["put"], ["ingress"], fill(ident.put_keys())),
         _rule(f"{n}-token", ["liveliness_token"], ["ingress"], fill((ident.own("alive"),))),
         _rule(f"{n}-discovery", ["declare_subscriber"], ["egress"], fill(ident.discovery)),
+        _rule(f"{n}-clock", ["declare_queryable", "reply"], ["ingress"], fill((ident.own("clock"),))),
+        _rule(f"{n}-clock-asked", ["query"], ["egress"], fill((ident.own("clock"),))),
     ]
+    if ident.queries_clocks:
+        clocks = fill((f"{ident.token_ns}/clock/*",))
+        rules.append(_rule(f"{n}-ask-clocks", ["query"], ["ingress"], clocks))
+        rules.append(_rule(f"{n}-clock-replies", ["reply"], ["egress"], clocks))
     if ident.subscribes:
         rules.append(_rule(f"{n}-sub", ["declare_subscriber"], ["ingress"], fill(ident.subscribes)))
         rules.append(_rule(f"{n}-recv", ["put"], ["egress"], fill(ident.subscribes)))
