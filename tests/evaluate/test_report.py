@@ -94,3 +94,22 @@ def test_a_sim_collision_the_tracks_do_not_resolve_is_reported() -> None:
     rows = [row("stl", "a", False, collisions=1) | {"contacts": [], "contacts_robot_caused": 0}]
     assert "1 episode(s) with a sim collision (1 kHz) but no contact" in summary_table(rows)
     assert "but no contact" not in summary_table([row("stl", "a", False, collisions=1)])  # not classified yet
+
+
+def test_remark1_compares_arms_on_the_episodes_every_arm_ran() -> None:
+    from tools.evaluate.report import paired, remark1_report
+
+    def row(seed: int, arm: str, ok: bool) -> dict:
+        return {"scenario": "zara1", "seed": seed, "ped_id": seed, "planner": "stl", "mpc_bounds": arm, "success": ok}
+
+    rows = [row(i, "conservative", True) for i in range(4)] + [row(i, "walkable", False) for i in range(2)]
+    kept, pairs = paired(rows)
+    assert pairs == 4 and sorted((r["seed"], r["mpc_bounds"]) for r in kept) == [
+        (0, "conservative"),
+        (0, "walkable"),
+        (1, "conservative"),
+        (1, "walkable"),
+    ]
+    text = remark1_report(rows)
+    assert "2 of 4 (episode, planner) pairs ran under every arm" in text
+    assert "| stl | conservative | 2 |" in text

@@ -381,9 +381,34 @@ def eth_ucy_report(results: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _episode_key(row: dict) -> tuple:
+    """One episode and planner, whichever arm ran it."""
+    return (row.get("scenario"), row.get("seed"), row.get("ped_id"), row.get("planner"))
+
+
+def paired(results: list[dict]) -> tuple[list[dict], int]:
+    """The rows of the (episode, planner) pairs that every arm ran, and how many pairs there were
+    at all: a sweep stopped early leaves its last arm short, and arms are compared on the same
+    episodes only."""
+    arms = {bounds_of(r) for r in results}
+    seen: dict[tuple, set[str]] = defaultdict(set)
+    for r in results:
+        seen[_episode_key(r)].add(bounds_of(r))
+    full = {k for k, a in seen.items() if a == arms}
+    return [r for r in results if _episode_key(r) in full], len(seen)
+
+
 def remark1_report(results: list[dict]) -> str:
-    """Remark 1: the planners under each MPC bound arm, over all episodes (no split by scenario)."""
+    """Remark 1: the planners under each MPC bound arm, over the episodes every arm ran."""
     arms = sorted({bounds_of(r) for r in results})
+    results, pairs = paired(results)
+    kept = len({_episode_key(r) for r in results})
+    coverage = (
+        f"All {pairs} (episode, planner) pairs ran under every arm."
+        if kept == pairs
+        else f"{kept} of {pairs} (episode, planner) pairs ran under every arm (the sweep was stopped early); "
+        "the table uses only those, so the arms face the same episodes."
+    )
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in results:
         groups[(r.get("planner", "?"), bounds_of(r))].append(r)
@@ -394,6 +419,8 @@ def remark1_report(results: list[dict]) -> str:
         "Every (episode, planner) ran once per arm, the same episodes and seeds:",
         "",
         *(f"- {describe(a)}" if a in ARMS else f"- {a}: unknown arm" for a in arms),
+        "",
+        coverage,
         "",
         CI_NOTE,
         "",
@@ -417,9 +444,10 @@ def _pooled(rows: list[dict], base: Path | None) -> np.ndarray:
 
 def write_remark1_figure(out: Path, results: list[dict], name: str = "remark1.png") -> Path | None:
     """Fig. 4c/d style for the arms: commands over time in one episode all of them ran (top), and
-    their distributions over every episode (bottom), per planner x bounds."""
+    their distributions over the episodes every arm ran (bottom), per planner x bounds."""
     from shared.limits import load_limits  # noqa: PLC0415 - only the figure needs the limits
 
+    results, _ = paired(results)
     label = _arm_label(results)
     groups: dict[str, list[dict]] = defaultdict(list)
     for r in results:
