@@ -19,6 +19,7 @@ class RecorderConfig:
         "max_file_mb": NON_NEGATIVE,  # 0 = never rotate by size
         "max_file_duration_s": NON_NEGATIVE,  # 0 = never rotate by duration
         "max_backlog": Range(ge=1),
+        "clock_sync_period_s": NON_NEGATIVE,  # 0 = off
     }
     output_dir: Path = Path("logs")
     file_prefix: str = ""  # "" -> the namespace
@@ -33,6 +34,10 @@ class RecorderConfig:
     # key prefixes (below the namespace) not recorded: heartbeats are best-effort supervision
     # chatter (DROP under congestion); what they reveal is recorded as events/launcher
     exclude: tuple[str, ...] = ("health/",)
+    # measure every alive service's clock against ours this often (shared/clock_sync.py) and
+    # write the offsets into each file (digitnav.clock_offsets): stamps from another host then
+    # map into the log time's clock (tools.latency reads them); 0 = off
+    clock_sync_period_s: float = 10.0
 
     def validate(self) -> None:
         if self.compression not in COMPRESSIONS:

@@ -83,6 +83,31 @@ class RecorderService(Service):
         self._writer_thread = threading.Thread(target=self._writer_loop, name="recorder-writer", daemon=True)
         self._writer_thread.start()
         self._sub = self.bus.raw_subscribe(self.bus.key(self.cfg.key_expr), self._make_callback())
+        if self.cfg.clock_sync_period_s > 0:
+            threading.Thread(target=self._clock_loop, name="recorder-clocks", daemon=True).start()
+
+    def _clock_loop(self) -> None:
+        """Every alive service's clock offset, now and then (services on another host stamp in
+        their own clock; the offsets go into each file for tools.latency)."""
+        first = True
+        while not self._writer_done.wait(1.0 if first else self.cfg.clock_sync_period_s):
+            first = False
+            w = self.writer
+            if w is None:
+                return
+            try:
+                services = self.bus.alive_services(0.3) - {self.name}
+            except Exception:  # noqa: BLE001 - the session is closing
+                return
+            for service in sorted(services):
+                try:
+                    off = self.bus.clock_offset(service, samples=8, timeout_s=0.5)
+                except ValueError:
+                    self.counters.inc("clock_unanswered")
+                    continue
+                except Exception:  # noqa: BLE001 - the session is closing
+                    return
+                w.clock_offsets[service] = (off.offset_ns, off.rtt_ns)
 
     def _announce(self, path: Path) -> None:
         if self.verbose:

@@ -45,6 +45,7 @@ MAX_GAP = 1_000_000  # a larger seq jump is no loss this recorder could have see
 MAX_GAPS_KEPT = 10_000  # gap records kept in memory (counts are always kept)
 MAX_GAPS_LISTED = 100  # gap records in a file's metadata
 GAPS_METADATA = "digitnav.recorder.gaps"
+CLOCK_OFFSETS_METADATA = "digitnav.clock_offsets"  # service -> "offset_ns rtt_ns" (its clock minus log time's)
 WRITER_COUNTERS = (
     "written",
     "bytes_in",
@@ -97,6 +98,8 @@ class LogWriter:
         self._last_seq: dict[tuple[str, str], int] = {}
         self.missed_by_stream: dict[tuple[str, str], int] = {}
         self.gaps: list[tuple[str, str, int, int, int]] = []  # key, publisher, first missing seq, count, recv_ns
+        #: service -> (offset_ns, rtt_ns) of its clock against this process's (set by the recorder)
+        self.clock_offsets: dict[str, tuple[int, int]] = {}
         cfg.output_dir.mkdir(parents=True, exist_ok=True)
         self._open()
 
@@ -145,6 +148,9 @@ class LogWriter:
                 self._writer.add_metadata("digitnav.recorder", {k: str(v) for k, v in final_counters.items()})
             if self.missed_by_stream:
                 self._writer.add_metadata(GAPS_METADATA, self.gap_summary())
+            if self.clock_offsets:
+                offsets = dict(self.clock_offsets)  # set from another thread: a copy
+                self._writer.add_metadata(CLOCK_OFFSETS_METADATA, {k: f"{o} {r}" for k, (o, r) in offsets.items()})
             self._writer.finish()
             self._fh.flush()
             if self.cfg.fsync:

@@ -19,7 +19,7 @@ from shared.transport import Bus
 from tests.multihost import netns
 from tests.multihost.harness import LinkSettings, TwoHostStack
 from tools.demo.episode import EpisodeSpec
-from tools.latency.__main__ import mcap_observations
+from tools.latency.__main__ import mcap_observations, recorded_offsets
 from tools.latency.analysis import Analyzer
 from tools.latency.config import LatencyConfig, parse_chain
 from tools.soak.__main__ import account_recording
@@ -80,7 +80,10 @@ def test_robot_walks_to_its_goal_across_two_hosts(hosts, tmp_path: Path) -> None
     # latency from the offboard recording (its log times: the recorder's clock), every stamp
     # mapped into that clock; without the offsets the same chains are off by the 1000 s
     ref = clocks["recorder"].offset_ns
-    offsets = {s: c.offset_ns - ref for s, c in clocks.items()}
+    with McapFile(res.mcap_files[-1]) as mf:
+        offsets = recorded_offsets(mf)  # what the recorder measured itself, written into the file
+    for s in ("sim", "wbc", "planner", "mpc"):  # ... agrees with the observer's own view
+        assert abs(offsets[s] - (clocks[s].offset_ns - ref)) < 20e6, (s, offsets[s], clocks[s])
     figures = chain_latencies(res.mcap_files, stack.namespace, offsets)
     naive = chain_latencies(res.mcap_files, stack.namespace, {})
     for name, (p50, p99, n) in figures.items():

@@ -260,3 +260,16 @@ def test_sequence_gaps_say_what_never_arrived(tmp_path: Path) -> None:
     assert meta["digit/state/robot from sim"] == "4"
     assert meta["gap 000"] == "digit/state/robot from sim: seq 4 x 3 before log_time 2007"
     assert meta["gap 001"].startswith("digit/state/robot from sim: seq 3 x 1")
+
+
+def test_clock_offsets_go_into_the_file_for_the_latency_tool(tmp_path: Path) -> None:
+    """What the recorder measured of other hosts' clocks is in every file it closes, and
+    tools.latency maps those services' stamps with it (a damaged entry is skipped, not trusted)."""
+    from tools.latency.__main__ import recorded_offsets
+
+    w = LogWriter(cfg_for(tmp_path), "digit")
+    w.write("digit/state/robot", state_bytes(1, 1000), ENC_STATE, 2000)
+    w.clock_offsets.update({"sim": (-1_000_000_000_000, 3_000_000), "planner": (12, 400)})
+    w.close({"written": 1})
+    with McapFile(w.files[0]) as f:
+        assert recorded_offsets(f) == {"sim": -1_000_000_000_000, "planner": 12}

@@ -5,7 +5,8 @@
     options: --chain 'state/robot -> cmd/joint' (repeatable; replaces the configured chains),
              --config TOML, --end-time receive|stamp,
              --clock-offset SERVICE=NS (repeat) / --sync-clocks (live): services on another host,
-             whose stamps are another clock (shared/clock_sync.py; chains then use mapped stamps)
+             whose stamps are another clock (shared/clock_sync.py; chains then use mapped stamps);
+             a recording carries the recorder's own measurements, used when none are given
 
 Exit status: 0 report written, 1 unreadable input (one line on stderr), 2 usage/config error.
 """
@@ -22,6 +23,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from services.recorder.writer import CLOCK_OFFSETS_METADATA
 from shared.config import ConfigError, load_dataclass
 from shared.mcap_io import CLOCK_METADATA, McapFile, McapReadError
 from shared.transport import Bus, TransportError
@@ -73,6 +75,18 @@ def infer_namespace(f: McapFile) -> str:
     for t in f.topics:
         heads[t.split("/", 1)[0]] = heads.get(t.split("/", 1)[0], 0) + 1
     return max(heads, key=heads.get) if heads else "digit"
+
+
+def recorded_offsets(f: McapFile) -> dict[str, int]:
+    """Clock offsets the recorder measured (``digitnav.clock_offsets``: every alive service's
+    clock minus the log time's), {} if it made none."""
+    out = {}
+    for service, text in f.metadata().get(CLOCK_OFFSETS_METADATA, {}).items():
+        try:
+            out[service] = int(text.split()[0])
+        except (ValueError, IndexError):
+            continue  # a damaged record is no offset
+    return out
 
 
 def parse_offsets(items: list[str]) -> dict[str, int]:
@@ -137,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.mcap:
             with McapFile(args.mcap) as f:
                 namespace = args.namespace or infer_namespace(f)
+                if not offsets:  # the recorder's own measurements, if it made them
+                    offsets = recorded_offsets(f)
                 an = Analyzer(namespace, cfg, offsets).feed(mcap_observations(f))
             source = str(args.mcap)
             default_png = args.mcap.with_suffix(".latency.png")

@@ -18,7 +18,7 @@ Rules per identity (flow seen from the router):
 - ``declare_queryable`` / ``reply`` ingress and ``query`` egress on
   ``{ns}/clock/<name>``: it answers clock queries (shared/clock_sync.py), its own only;
 - ``queries_clocks``: ``query`` ingress and ``reply`` egress on ``{ns}/clock/*``, for
-  the tools that map another host's stamps into their clock (monitor, launcher).
+  the tools that map another host's stamps into their clock (monitor, launcher, recorder).
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ IDENTITIES: tuple[Identity, ...] = (
     Identity("planner", _ns("plan/path"), _ns("crowd/state", "plan/goal", "state/pose")),
     Identity("goal", _ns("plan/goal"), _ns("plan/goal")),
     Identity("viz", _ns("viz/plan"), _ns("plan/path", "plan/step", "gait/status")),
-    Identity("recorder", (), (f"{NS}/**", f"{REPLAY}/**")),
+    Identity("recorder", (), (f"{NS}/**", f"{REPLAY}/**"), (f"{NS}/alive/*",), queries_clocks=True),
     # The replay lives in its sandbox: everything under {replay}/**, nothing under {ns}.
     Identity(
         "replay",
