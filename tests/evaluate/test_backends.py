@@ -106,3 +106,16 @@ def test_ray_runs_the_same_episodes_as_the_pool(tmp_path: Path) -> None:
         assert pool["success"], f"{key}: the ci_short episode failed: {pool.get('end_reason')}"
         assert ray["time_to_goal_s"] == pytest.approx(pool["time_to_goal_s"], abs=0.5)
         assert ray["min_distance_m"] == pytest.approx(pool["min_distance_m"], abs=0.1)
+
+
+def test_a_resumed_sweep_keeps_what_finished_and_appends_the_rest(tmp_path: Path) -> None:
+    from tools.evaluate.__main__ import finished_rows
+
+    done = {"log_dir": str(tmp_path / "e0"), "end_reason": "goal", "seed": 0}
+    lines = [json.dumps(done), json.dumps({"log_dir": str(tmp_path / "e1"), "end_reason": "error"}), "{garbage"]
+    (tmp_path / "results.jsonl").write_text("\n".join(lines) + "\n")
+    assert finished_rows(tmp_path / "results.jsonl") == [done]  # errored and damaged lines run again
+    jobs = [(EpisodeSpec(seed=1), str(tmp_path / "e1"), {"seed": 1, "boom": False})]
+    run_jobs(jobs, tmp_path, InlineBackend(), append=True)
+    lines = (tmp_path / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 4 and json.loads(lines[-1])["seed"] == 1  # appended, nothing overwritten

@@ -31,6 +31,7 @@ the cluster at ADDRESS; same rows, same tables (tools/evaluate/backends.py).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -91,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
         "at ADDRESS (tools/evaluate/backends.py)",
     )
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument(
+        "--resume", action="store_true", help="with --out: keep the episodes its results.jsonl has, run the rest"
+    )
     args = ap.parse_args(argv)
     planners = [p for p in args.planners.split(",") if p]
     try:
@@ -135,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
                         return 2
                     jobs.append((spec, str(out / f"{ep.name}-{planner}{_arm_suffix(arm)}"), ep.meta() | _arm_meta(arm)))
         out.mkdir(parents=True, exist_ok=True)
-        results = _run(jobs, out, args.workers, args.ray)
+        results = _run(jobs, out, args.workers, args.ray, args.resume)
         text, tables = write_tables(out, results, dataset=True)
         figs = write_figures(out, results, name="fig4cd_eth_ucy.png", choose=closest_pair)
         print(text)
@@ -167,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
                     # scenario and seed too: a row of an episode that broke still lands in its group
                     jobs.append((spec, str(out / name), {"scenario": scen, "seed": seed, **_arm_meta(arm)}))
     out.mkdir(parents=True, exist_ok=True)
-    results = _run(jobs, out, args.workers, args.ray)
+    results = _run(jobs, out, args.workers, args.ray, args.resume)
     table, tables = write_tables(out, results, dataset=False)
     figs = write_figures(out, results)
     print(table)
@@ -189,10 +193,34 @@ def _exit_code() -> int:
     return 128 + signalled[0] if signalled else 0
 
 
-def _run(jobs: list[tuple], out: Path, workers: int, ray_address: str | None = None) -> list[dict]:
-    """All episodes in ``workers`` local processes, or as Ray tasks (``ray_address``: "" = a local Ray)."""
+def _run(
+    jobs: list[tuple], out: Path, workers: int, ray_address: str | None = None, resume: bool = False
+) -> list[dict]:
+    """All episodes in ``workers`` local processes, or as Ray tasks (``ray_address``: "" = a local Ray).
+    ``resume``: keep the episodes ``out/results.jsonl`` already has (not the errored or
+    interrupted ones), run only the others, and append them."""
+    done: list[dict] = []
+    if resume:
+        done = finished_rows(out / "results.jsonl")
+        have = {r.get("log_dir") for r in done}
+        jobs = [j for j in jobs if j[1] not in have]
+        print(f"resuming: {len(done)} episodes done, {len(jobs)} to run", file=sys.stderr)
     backend = PoolBackend(workers) if ray_address is None else RayBackend(ray_address, workers)
-    return run_jobs(jobs, out, backend)
+    return done + run_jobs(jobs, out, backend, append=resume)
+
+
+def finished_rows(path: Path) -> list[dict]:
+    """The rows of a results.jsonl whose episode ran to its end (a damaged line is skipped)."""
+    rows = []
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(r, dict) and r.get("end_reason") not in ("error", "interrupted", None) and r.get("log_dir"):
+                rows.append(r)
+    return rows
 
 
 if __name__ == "__main__":

@@ -128,8 +128,9 @@ class RayBackend:
 signalled: list[int] = []  # the signal that stopped the evaluation, if one did
 
 
-def run_jobs(jobs: list[tuple], out: Path, backend: Backend) -> list[dict]:
-    """Every job on ``backend``, one progress bar; ``results.jsonl`` written as they finish.
+def run_jobs(jobs: list[tuple], out: Path, backend: Backend, append: bool = False) -> list[dict]:
+    """Every job on ``backend``, one progress bar; ``results.jsonl`` written (``append``: added
+    to) as they finish.
 
     SIGINT/SIGTERM stop the whole tree within ~5 s: pending episodes are cancelled and running
     ones stopped (``Backend.stop``)."""
@@ -143,7 +144,7 @@ def run_jobs(jobs: list[tuple], out: Path, backend: Backend) -> list[dict]:
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     pending: set = set()
     try:
-        with (out / "results.jsonl").open("w") as fh:
+        with (out / "results.jsonl").open("a" if append else "w") as fh:
             handles = {backend.submit(job): job for job in jobs}
             pending = set(handles)
             bar = tqdm(total=len(handles), desc="episodes", unit="ep")
