@@ -112,6 +112,9 @@ class TwoHostStack:
         env.pop(ENV_CONFIG, None)
         if self.creds is not None:  # the launcher's own login, dialling its host's route
             env[ENV_CONFIG] = str(self._launcher_config(offboard))
+            # the identity configs carry their endpoints; an inherited router (a test fixture's,
+            # in the full suite) would win over them in the launcher and be the wrong one
+            env.pop(ENV_ROUTER, None)
             return env
         if offboard:
             env[ENV_CONFIG] = str(REMOTE_CONFIG)
