@@ -36,8 +36,9 @@ class RecorderConfig:
     exclude: tuple[str, ...] = ("health/",)
     # measure every alive service's clock against ours this often (shared/clock_sync.py) and
     # write the offsets into each file (digitnav.clock_offsets): stamps from another host then
-    # map into the log time's clock (tools.latency reads them); 0 = off
-    clock_sync_period_s: float = 10.0
+    # map into the log time's clock (tools.latency reads them). 0 = off: on one host every stamp
+    # is already in the log's clock; a two-host stack turns it on for its recorder
+    clock_sync_period_s: float = 0.0
 
     def validate(self) -> None:
         if self.compression not in COMPRESSIONS:

@@ -38,6 +38,7 @@ PORT = 7447  # each namespace has its own port space
 ROBOT_SERVICES = ("sim", "wbc")
 OFFBOARD_SERVICES = ("recorder", "mpc", "planner", "viz", "goal")
 STOP_TIMEOUT_S = 20.0
+CLOCK_SYNC_S = 5.0  # the offboard recorder measures every service's clock this often
 
 
 @dataclasses.dataclass
@@ -93,6 +94,8 @@ class TwoHostStack:
                 svc = dataclasses.replace(svc, args=args)
             elif self.creds is not None:  # each service logs in as itself
                 svc = dataclasses.replace(svc, env={**svc.env, ENV_CONFIG: str(self.creds.client_config(svc.name))})
+            if svc.name == "recorder":  # on the other host: it writes every service's clock offset
+                svc = dataclasses.replace(svc, args=[*svc.args, "--set", f"clock_sync_period_s={CLOCK_SYNC_S}"])
             services.append(svc)
         launch = dataclasses.replace(launch, service=services)
         parts = {
