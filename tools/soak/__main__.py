@@ -178,14 +178,17 @@ def account_recording(out, last_diag, timeline, seconds, goals_sent, falls, extr
         a = np.asarray(tl)
         if len(a) < 10:
             continue
-        warm = a[len(a) // 10 : len(a) // 5, 1]  # after warm-up: the second tenth of the run
+        # after warm-up: the third tenth of the run. Every peer that subscribes to the plan topics
+        # (planner, mpc, viz, recorder) takes a one-off ~20 MB step some 10-25 s in and is flat after
+        # it (cause not found yet); in a 2-minute run the second tenth straddled that step
+        warm = a[len(a) // 5 : 3 * len(a) // 10, 1]
         last = a[-max(1, len(a) // 10) :, 1]
         base = float(np.median(warm)) if len(warm) else float(a[0, 1])
         end_mb = float(np.median(last))
         rss[svc] = {"after_warmup_mb": base, "end_mb": end_mb, "growth_pct": 100.0 * (end_mb / base - 1.0)}
         # loop statistics after warm-up vs at the end (median of the 1 Hz window p99s): flat = no degradation
         for col, name in ((2, "runtime_p99_us"), (3, "period_p99_us")):
-            w = a[len(a) // 10 : len(a) // 5, col]
+            w = a[len(a) // 5 : 3 * len(a) // 10, col]
             e = a[-max(1, len(a) // 10) :, col]
             rss[svc][f"{name}_after_warmup"] = float(np.median(w)) if len(w) else float(a[0, col])
             rss[svc][f"{name}_end"] = float(np.median(e))
