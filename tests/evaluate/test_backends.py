@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 
 from tools.demo.episode import EpisodeSpec
 from tools.evaluate import backends
@@ -69,7 +70,9 @@ def test_ray_backend_without_ray_says_how_to_get_it(monkeypatch: pytest.MonkeyPa
 
 
 #: compared exactly; the continuous figures vary from run to run by what the pool itself varies
-#: by (the planner and MPC are not in the sim's lockstep loop): on ci_short, up to 0.12 s / 0.004 m
+#: by (the planner and MPC are not in the sim's lockstep loop): on ci_short, time to goal over
+#: 9.1-10.1 s (seed 0 takes one of two ways round a pedestrian) and the closest approach over
+#: 1.19-1.33 m in twelve runs of either backend, quiet or beside a busy process
 EXACT = ("scenario", "seed", "planner", "success", "goal_reached", "falls", "collisions", "end_reason", "error")
 
 
@@ -104,8 +107,13 @@ def test_ray_runs_the_same_episodes_as_the_pool(tmp_path: Path) -> None:
         ray = rows["ray"][key]
         assert {k: pool.get(k) for k in EXACT} == {k: ray.get(k) for k in EXACT}, key
         assert pool["success"], f"{key}: the ci_short episode failed: {pool.get('end_reason')}"
-        assert ray["time_to_goal_s"] == pytest.approx(pool["time_to_goal_s"], abs=0.5)
-        assert ray["min_distance_m"] == pytest.approx(pool["min_distance_m"], abs=0.1)
+        # each backend stopped its stack by signal: a SIGKILLed recorder would leave no summary
+        assert pool["killed_on_stop"] == [] and ray["killed_on_stop"] == [], key
+        for row in (pool, ray):
+            with open(row["mcap"], "rb") as fh:
+                assert make_reader(fh).get_summary() is not None, row["mcap"]
+        assert ray["time_to_goal_s"] == pytest.approx(pool["time_to_goal_s"], rel=0.2)
+        assert ray["min_distance_m"] == pytest.approx(pool["min_distance_m"], abs=0.25)
 
 
 def test_a_resumed_sweep_keeps_what_finished_and_appends_the_rest(tmp_path: Path) -> None:

@@ -8,6 +8,7 @@ import signal
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -163,6 +164,33 @@ restart = "never"
 def test_bad_launch_files(tmp_path, body, message):
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
         load_launch(write_launch(tmp_path, body))
+
+
+def test_services_get_their_stop_signal_though_the_launcher_blocks_it(
+    tmp_path, worker_module, router_endpoint, namespace
+):
+    """A launcher run from a process that blocks SIGINT and ignores SIGQUIT (a Ray worker does
+    both; the mask and SIG_IGN survive exec) still stops its services by signal, not SIGKILL."""
+    path = write_launch(
+        tmp_path,
+        f'[launch]\nname = "b"\nshutdown_timeout_s = 3.0\n'
+        f'[[service]]\nname = "w"\nmodule = "{worker_module}"\nargs = ["w"]\n',
+    )
+    launcher = Launcher(load_launch(path), tmp_path / "logs", namespace=namespace, quiet=True)
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGINT])
+    quit_handler = signal.signal(signal.SIGQUIT, signal.SIG_IGN)
+    try:
+        launcher.start()
+        (w,) = launcher.procs
+        status = Path(f"/proc/{w.pid}/status").read_text()
+        blocked = int(next(ln.split()[1] for ln in status.splitlines() if ln.startswith("SigBlk:")), 16)
+        assert not blocked & (1 << (signal.SIGINT - 1))
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        signal.signal(signal.SIGQUIT, quit_handler)
+        codes = launcher.stop()
+    assert codes == {"w": 0} and launcher.killed_on_stop == []
+    assert "bye from w" in (tmp_path / "logs" / "w.log").read_text()
 
 
 def test_service_runs_at_its_nice_value(tmp_path, worker_module, router_endpoint, namespace):

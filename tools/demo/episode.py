@@ -148,6 +148,9 @@ class EpisodeResult:
     degradation: list = dataclasses.field(default_factory=list)
     mcap: str = ""
     log_dir: str = ""
+    #: services that did not exit on their stop signal and were SIGKILLed (a recorder among them
+    #: leaves its last file without a summary); empty when the stack stopped cleanly
+    killed_on_stop: list = dataclasses.field(default_factory=list)
     error: str = ""
     #: why the episode ended (END_REASONS): the robot's outcome, or what cut it short
     end_reason: str = ""
@@ -494,6 +497,7 @@ def run_episode(
     result.cpu_vcpu = cpu_share
     result.wall_time_s = time.monotonic() - wall0
     result.log_dir = str(out_dir)
+    result.killed_on_stop = list(launcher.killed_on_stop)
     mcaps = sorted(out_dir.glob("*.mcap"))
     result.mcap = str(mcaps[-1]) if mcaps else ""
     (out_dir / "episode.json").write_text(json.dumps(dataclasses.asdict(result), indent=2, default=float))

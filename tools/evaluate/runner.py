@@ -45,7 +45,15 @@ def run_job(args: tuple[EpisodeSpec, str] | tuple[EpisodeSpec, str, dict]) -> di
 def ray_job(args: tuple[EpisodeSpec, str] | tuple[EpisodeSpec, str, dict]) -> dict:
     """The Ray task (tools/evaluate/backends.py): the same episode and row as :func:`run_job`.
     No stop protocol of its own: Ray cancels a task with SIGINT, which ends the episode as
-    ``interrupted`` and stops its stack; each task has a fresh worker process."""
+    ``interrupted`` and stops its stack; each task has a fresh worker process.
+
+    Ray starts its workers at nice 15; the episode (and the stack it launches, which inherits it)
+    goes back to nice 0, so both backends run the stack at the same weights (where lowering the
+    nice value is not permitted, the whole episode stays at 15, every process alike)."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, 0)
+    except OSError:
+        pass
     return _episode_row(args)
 
 

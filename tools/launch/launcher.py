@@ -45,8 +45,23 @@ def die_with_parent() -> None:
         pass
 
 
+#: signals a service must be able to receive and handle itself, whatever its launcher inherited
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGQUIT, signal.SIGHUP)
+
+
+def reset_signals() -> None:
+    """Child-side: an empty signal mask and default dispositions for the stop signals. Both are
+    inherited across exec: a launcher started from a Ray worker (which blocks SIGINT and ignores
+    SIGQUIT) would otherwise start services that never see their stop signal, so each would be
+    SIGKILLed after the shutdown timeout, a recorder's file left without its summary."""
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _child_setup(cpus: list[int], nice: int = 0):
     def setup() -> None:
+        reset_signals()
         die_with_parent()
         if cpus:
             # a pinned control process keeps its caches warm between 1 kHz ticks
@@ -140,6 +155,7 @@ class Launcher:
         self.events_sent = 0  # supervision events published (stall / lost / resumed)
         self.health: HealthMonitor | None = None
         self._stopping = threading.Event()
+        self.killed_on_stop: list[str] = []  # services SIGKILLed by stop(): no exit within the timeout
 
     def say(self, text: str) -> None:
         if not self.quiet:
@@ -290,6 +306,7 @@ class Launcher:
                 codes[mp.spec.name] = mp.proc.wait(timeout)  # type: ignore[union-attr]
             except subprocess.TimeoutExpired:
                 self.say(f"{mp.spec.name}: no exit after {timeout:.1f} s; SIGKILL")
+                self.killed_on_stop.append(mp.spec.name)
                 mp.signal(signal.SIGKILL)
                 codes[mp.spec.name] = mp.proc.wait(5)  # type: ignore[union-attr]
             mp.close_log()
