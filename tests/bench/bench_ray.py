@@ -64,6 +64,14 @@ def main() -> int:
     print(f"same outcome and end reason: {same} / {n}")
     if dt:
         print(f"time to goal |pool - ray|: median {sorted(dt)[len(dt) // 2]:.2f} s, max {max(dt):.2f} s")
+    for name in ("pool", "ray"):
+        ep = sorted(r["wall_time_s"] for r in rows[name].values())
+        killed = sum(1 for r in rows[name].values() if r.get("killed_on_stop"))
+        p99 = ep[min(len(ep) - 1, round(0.99 * (len(ep) - 1)))]
+        print(
+            f"{name}: episode wall time median {ep[len(ep) // 2]:.1f} s, p99 {p99:.1f} s; "
+            f"stacks that needed SIGKILL to stop: {killed}"
+        )
     return 0
 
 

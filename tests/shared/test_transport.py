@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+import zenoh
 
 from shared import msgs, topics
 from shared.transport import Bus, TransportError, load_zenoh_config, schema_of
@@ -171,6 +173,32 @@ def test_multicast_is_forced_off(tmp_path):
     cfg_file.write_text('{ mode: "peer", scouting: { multicast: { enabled: true } } }')
     cfg = load_zenoh_config(cfg_file, router="tcp/127.0.0.1:1")
     assert cfg.get_json("scouting/multicast/enabled") == "false"
+
+
+def test_shipped_configs_keep_payloads_off_shared_memory(tmp_path, router_endpoint):
+    """Zenoh's shared-memory transport is off in every shipped config (docs/ARCHITECTURE.md "How
+    processes talk"): a payload over its 3 KB threshold between two local sessions still goes over
+    the link, and no pool appears in /dev/shm."""
+    from shared.transport import DEFAULT_CONFIG
+
+    shipped = sorted(DEFAULT_CONFIG.parent.glob("*.json5")) + sorted((DEFAULT_CONFIG.parent / "secure").glob("*.json5"))
+    assert len(shipped) >= 14
+    for path in shipped:
+        assert load_zenoh_config(path, router=router_endpoint).get_json("transport/shared_memory/enabled") == "false", (
+            path
+        )
+    before = set(Path("/dev/shm").glob("*.zenoh"))
+    a, b = zenoh.open(load_zenoh_config(router=router_endpoint)), zenoh.open(load_zenoh_config(router=router_endpoint))
+    try:
+        got: list[int] = []
+        b.declare_subscriber("shmcheck/x", lambda s: got.append(len(s.payload.to_bytes())))
+        pub = a.declare_publisher("shmcheck/x")
+        assert wait_for(lambda: (pub.put(b"x" * 5000), bool(got))[1], 5, poll_s=0.1)
+        assert set(got) == {5000}
+        assert set(Path("/dev/shm").glob("*.zenoh")) <= before
+    finally:
+        a.close()
+        b.close()
 
 
 def test_router_env_points_blank_configs_only(tmp_path, monkeypatch):

@@ -42,7 +42,7 @@ def _soak_checked(tmp_path):
     assert not any(r["topic"].startswith("health/") for r in res.topics)  # not recorded by configuration
     assert res.goals_sent >= 3
     for svc in ("sim", "wbc", "mpc", "planner", "recorder"):
-        assert svc in res.rss
+        assert svc in res.rss and res.rss[svc]["memory"] == "private"  # sampled from /proc, not RSS
         # 2 minutes is short: a loose bound that still catches a leak of a few KB per tick
         assert res.rss[svc]["growth_pct"] < 15.0, (svc, res.rss[svc])
     return res

@@ -3,9 +3,16 @@
     python -m tools.soak [--minutes 30] [--goal-every 40] [--out logs/soak-...]
 
 At the end, for every topic: messages published (the services' own ``sent:<key>``
-counters from their last diagnostics) vs messages in the MCAP files, memory (RSS)
-growth per process after warm-up, and loop statistics over time (PNG). Nothing
-recorded may be lost: the table's "lost" column is expected to be 0 everywhere.
+counters from their last diagnostics) vs messages in the MCAP files, memory growth per
+process after warm-up, and loop statistics over time (PNG). Nothing recorded may be lost:
+the table's "lost" column is expected to be 0 everywhere.
+
+Memory growth is measured on each process's private memory (``RssAnon`` in /proc, sampled
+here at 1 Hz), where a leak lives. RSS also counts the shared memory a process has mapped:
+Zenoh puts messages over 3 KB (a Path with every candidate) through a 16 MiB shared-memory
+pool that the publisher creates on its first such message and every local subscriber maps,
+so RSS steps by ~16-20 MB in each of them once, at whatever time that first message goes out.
+That shared part is reported on its own (``RssShmem``).
 """
 
 from __future__ import annotations
@@ -71,6 +78,7 @@ def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quie
     bus = Bus("soak", namespace=namespace, router=env[ENV_ROUTER])
     last_diag: dict[str, msgs.Diagnostics] = {}
     timeline: dict[str, list[tuple[float, float, float, float]]] = defaultdict(list)  # t, rss, rt p99, period p99
+    memory: dict[str, list[tuple[float, float, float]]] = defaultdict(list)  # t, private MB, shared MB
     falls = []
     t0 = time.monotonic()
     lock = threading.Lock()
@@ -90,6 +98,10 @@ def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quie
         while time.monotonic() < end and not _interrupted.is_set():
             launcher.poll()
             now = time.monotonic()
+            for mp in launcher.procs:
+                mem = private_and_shared_mb(mp.pid) if mp.running() and mp.pid is not None else None
+                if mem is not None:
+                    memory[mp.spec.name].append((now - t0, *mem))
             if now >= next_goal:
                 gx, gy = GOALS[goals_sent % len(GOALS)]
                 goal_pub.publish(msgs.Goal(x_m=gx, y_m=gy, tolerance_m=0.3, goal_id=new_goal_id()))
@@ -106,7 +118,24 @@ def run_soak(minutes: float, goal_every_s: float, out: Path, scenario: str, quie
         time.sleep(0.5)
         bus.close()
     extra = {topics.GOAL.key: goal_pub.sent, topics.events("launcher").key: launcher.events_sent}
-    return account_recording(out, last_diag, timeline, time.monotonic() - t0, goals_sent, len(falls), extra, stalls)
+    return account_recording(
+        out, last_diag, timeline, time.monotonic() - t0, goals_sent, len(falls), extra, stalls, memory
+    )
+
+
+def private_and_shared_mb(pid: int) -> tuple[float, float] | None:
+    """A process's private (``RssAnon``) and shared-memory (``RssShmem``) resident sizes, MB;
+    None once it has gone."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    kb = {}
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key in ("RssAnon", "RssShmem"):
+            kb[key] = int(value.split()[0])
+    return kb.get("RssAnon", 0) / 1024, kb.get("RssShmem", 0) / 1024
 
 
 _interrupted = threading.Event()
@@ -127,10 +156,15 @@ def recorded_counts(out: Path) -> tuple[Counter, list[str]]:
     return counts, files
 
 
-def account_recording(out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, stalls) -> SoakResult:
+def account_recording(
+    out, last_diag, timeline, seconds, goals_sent, falls, extra_sent, stalls, memory=None
+) -> SoakResult:
     """Every topic's messages published (the services' last diagnostics: ``sent:`` counters, plus
     ``extra_sent`` from publishers without diagnostics) against those in the MCAP files in ``out``,
-    split into BLOCK-class losses (must be 0) and DROP-class ones. Also the two-host test's check."""
+    split into BLOCK-class losses (must be 0) and DROP-class ones. Also the two-host test's check.
+
+    Memory growth per process: private memory from ``memory`` (t, private MB, shared MB) where it
+    was sampled, else the RSS in the services' diagnostics (``timeline``)."""
     recorded, files = recorded_counts(out)
     ns = next((t.split("/")[0] for t in recorded), "")
     sent: Counter = Counter()
@@ -173,26 +207,28 @@ def account_recording(out, last_diag, timeline, seconds, goals_sent, falls, extr
                 "lost": lost,
             }
         )
+    memory = memory or {}
     rss = {}
     for svc, tl in timeline.items():
         a = np.asarray(tl)
         if len(a) < 10:
             continue
-        # after warm-up: the third tenth of the run. Every peer that subscribes to the plan topics
-        # (planner, mpc, viz, recorder) takes a one-off ~20 MB step some 10-25 s in and is flat after
-        # it (cause not found yet); in a 2-minute run the second tenth straddled that step
-        warm = a[len(a) // 5 : 3 * len(a) // 10, 1]
-        last = a[-max(1, len(a) // 10) :, 1]
-        base = float(np.median(warm)) if len(warm) else float(a[0, 1])
-        end_mb = float(np.median(last))
-        rss[svc] = {"after_warmup_mb": base, "end_mb": end_mb, "growth_pct": 100.0 * (end_mb / base - 1.0)}
+        mem = np.asarray(memory.get(svc, ()))
+        private = len(mem) >= 10
+        m = mem if private else a  # column 1: private MB (sampled here) or the diagnostics' RSS
+        base, end_mb = _after_warmup(m[:, 1]), _at_end(m[:, 1])
+        rss[svc] = {
+            "memory": "private" if private else "rss",
+            "after_warmup_mb": base,
+            "end_mb": end_mb,
+            "growth_pct": 100.0 * (end_mb / base - 1.0),
+            "shared_end_mb": _at_end(mem[:, 2]) if private else None,
+        }
         # loop statistics after warm-up vs at the end (median of the 1 Hz window p99s): flat = no degradation
         for col, name in ((2, "runtime_p99_us"), (3, "period_p99_us")):
-            w = a[len(a) // 5 : 3 * len(a) // 10, col]
-            e = a[-max(1, len(a) // 10) :, col]
-            rss[svc][f"{name}_after_warmup"] = float(np.median(w)) if len(w) else float(a[0, col])
-            rss[svc][f"{name}_end"] = float(np.median(e))
-    _plot(out / "soak.png", timeline)
+            rss[svc][f"{name}_after_warmup"] = _after_warmup(a[:, col])
+            rss[svc][f"{name}_end"] = _at_end(a[:, col])
+    _plot(out / "soak.png", timeline, memory)
     res = SoakResult(
         seconds, rows, lost_total, rss, goals_sent, falls, files, stalls, lost_block, lost_drop, deferred_dropped
     )
@@ -200,21 +236,41 @@ def account_recording(out, last_diag, timeline, seconds, goals_sent, falls, extr
     return res
 
 
-def _plot(path: Path, timeline) -> None:
+def _after_warmup(x: np.ndarray) -> float:
+    """Median over the second tenth of the run (the first is start-up)."""
+    w = x[len(x) // 10 : len(x) // 5]
+    return float(np.median(w)) if len(w) else float(x[0])
+
+
+def _at_end(x: np.ndarray) -> float:
+    """Median over the last tenth of the run."""
+    return float(np.median(x[-max(1, len(x) // 10) :]))
+
+
+def _plot(path: Path, timeline, memory) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
-    for svc, tl in sorted(timeline.items()):
+    for i, (svc, tl) in enumerate(sorted(timeline.items())):
         a = np.asarray(tl)
         if not len(a):
             continue
-        axes[0].plot(a[:, 0] / 60, a[:, 1], label=svc)
-        axes[1].plot(a[:, 0] / 60, a[:, 2], label=svc)
-        axes[2].plot(a[:, 0] / 60, a[:, 3], label=svc)
-    for ax, title in zip(axes, ("RSS (MB)", "loop runtime p99 (us)", "loop period p99 (us)")):
+        color = f"C{i % 10}"
+        mem = np.asarray(memory.get(svc, ()))
+        if len(mem):  # private memory solid, shared (Zenoh's shared-memory pools) dashed
+            axes[0].plot(mem[:, 0] / 60, mem[:, 1], color=color, label=svc)
+            axes[0].plot(mem[:, 0] / 60, mem[:, 2], color=color, ls="--", lw=0.8)
+        else:
+            axes[0].plot(a[:, 0] / 60, a[:, 1], color=color, label=svc)
+        axes[1].plot(a[:, 0] / 60, a[:, 2], color=color, label=svc)
+        axes[2].plot(a[:, 0] / 60, a[:, 3], color=color, label=svc)
+    first = "private memory (MB; dashed: shared)" if memory else "RSS (MB)"
+    titles = (first, "loop runtime p99 (us)", "loop period p99 (us)")
+    for ax, title in zip(axes, titles):
         ax.set_title(title)
         ax.set_xlabel("minutes")
-        ax.set_yscale("log" if title != "RSS (MB)" else "linear")
+        ax.set_yscale("linear" if ax is axes[0] else "log")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -237,8 +293,11 @@ def print_report(res: SoakResult) -> None:
     print(f"stalls reported by the heartbeat watchdog: {stalls}")
     for svc, r in sorted(res.rss.items()):
         warm, end, growth = r["after_warmup_mb"], r["end_mb"], r["growth_pct"]
+        what = "private" if r["memory"] == "private" else "RSS"
+        shared = f", shared {r['shared_end_mb']:.1f} MB" if r["shared_end_mb"] is not None else ""
         print(
-            f"RSS {svc:9s} {warm:7.1f} MB after warm-up -> {end:7.1f} MB ({growth:+.1f} %); loop p99 runtime "
+            f"{what} {svc:9s} {warm:7.1f} MB after warm-up -> {end:7.1f} MB ({growth:+.1f} %{shared}); "
+            f"loop p99 runtime "
             f"{r['runtime_p99_us_after_warmup']:.0f} -> {r['runtime_p99_us_end']:.0f} us, period "
             f"{r['period_p99_us_after_warmup']:.0f} -> {r['period_p99_us_end']:.0f} us"
         )

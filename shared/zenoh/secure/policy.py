@@ -162,6 +162,12 @@ def scouting_off() -> dict[str, Any]:
     return {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
 
 
+def shared_memory_off() -> dict[str, Any]:
+    """Zenoh's shared-memory transport is off in every config the project ships (docs/ARCHITECTURE.md
+    "How processes talk"): payloads travel over the authenticated link, never through /dev/shm."""
+    return {"enabled": False}
+
+
 def render_router(
     listen: str | list[str],
     dictionary_file: str,
@@ -173,7 +179,10 @@ def render_router(
     """Config of the enforcing router. ``listen``: its endpoint(s) (several where clients reach it
     by different addresses, e.g. loopback on the robot and a link address for the offboard host);
     ``tls``: certificate paths (mTLS on)."""
-    transport: dict[str, Any] = {"auth": {"usrpwd": {"dictionary_file": dictionary_file}}}
+    transport: dict[str, Any] = {
+        "auth": {"usrpwd": {"dictionary_file": dictionary_file}},
+        "shared_memory": shared_memory_off(),
+    }
     if tls is not None:
         transport["link"] = {
             "tls": {
@@ -201,7 +210,10 @@ def render_client(
     tls: dict[str, str] | None = None,
 ) -> dict[str, Any]:
     """Config of one service: client of the enforcing router only, never listens."""
-    transport: dict[str, Any] = {"auth": {"usrpwd": {"user": user, "password": password}}}
+    transport: dict[str, Any] = {
+        "auth": {"usrpwd": {"user": user, "password": password}},
+        "shared_memory": shared_memory_off(),
+    }
     if tls is not None:
         transport["link"] = {
             "tls": {
