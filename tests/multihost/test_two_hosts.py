@@ -47,7 +47,13 @@ def reached(goal: tuple[float, float], tol: float):
 
 
 def test_robot_walks_to_its_goal_across_two_hosts(hosts, tmp_path: Path) -> None:
-    spec = EpisodeSpec(scenario="ci_short", mode="lockstep", time_limit_s=40.0, record=True)
+    print(json.dumps(walk_across_two_hosts(hosts, tmp_path, "lockstep"), indent=1))
+
+
+def walk_across_two_hosts(hosts: netns.TwoHosts, tmp_path: Path, mode: str) -> dict:
+    """ci_short across the two hosts in ``mode``, checked; its figures (also the two-host demo,
+    tests/multihost/demo.py)."""
+    spec = EpisodeSpec(scenario="ci_short", mode=mode, time_limit_s=40.0, record=True)
     link = LinkSettings(delay_s=0.002, jitter_s=0.001, stall_every_s=5.0, stall_s=0.2)
     stack = TwoHostStack(hosts, spec, tmp_path / "two", link)
     try:
@@ -91,7 +97,11 @@ def test_robot_walks_to_its_goal_across_two_hosts(hosts, tmp_path: Path) -> None
     assert abs(naive["path->step->cmd"][0]) > 900e9  # the clock gap, not a latency
     sim_lat = next(lat for lat in m.diag["sim"].latencies if lat.name == "state->cmd")
     report = {
+        "mode": mode,
         "link": link.describe(),
+        "goal reached at sim s": round(m.t_goal - (m.t_start or 0.0), 2),
+        "falls / collisions": (m.falls, m.collision_events),
+        "closest person m": round(m.min_dist, 2),
         "clock offsets ms (to the robot)": {s: round(c.offset_ns / 1e6, 3) for s, c in clocks.items()},
         "state->cmd on the robot (sim-measured) p50 / p99 us": (sim_lat.p50_us, sim_lat.p99_us),
         **{f"{k} p50 / p99 ms": (round(v[0] / 1e6, 2), round(v[1] / 1e6, 2)) for k, v in figures.items()},
@@ -99,8 +109,8 @@ def test_robot_walks_to_its_goal_across_two_hosts(hosts, tmp_path: Path) -> None
         "relay": {"chunks": stack.relay.chunks, "stalls": stack.relay.stalls},
     }
     (tmp_path / "two" / "figures.json").write_text(json.dumps(report, indent=1))
-    print(json.dumps(report, indent=1))
     assert math.isfinite(m.min_dist)
+    return report
 
 
 def chain_latencies(files: list[str], namespace: str, offsets: dict[str, int]) -> dict[str, tuple]:
@@ -127,7 +137,12 @@ def test_offboard_link_down_for_2_s_robot_holds_then_planning_rejoins(hosts, tmp
     left without step commands, walks in place or stands and does not fall; the offboard
     services reconnect by themselves and the robot walks on to its goal; the recorder (offboard)
     says what it missed."""
-    spec = EpisodeSpec(scenario="ci_short", mode="lockstep", time_limit_s=60.0, record=True)
+    print(json.dumps(link_down_across_two_hosts(hosts, tmp_path, "lockstep"), indent=1))
+
+
+def link_down_across_two_hosts(hosts: netns.TwoHosts, tmp_path: Path, mode: str) -> dict:
+    """The link-down run in ``mode``, checked; its figures (also tests/multihost/demo.py)."""
+    spec = EpisodeSpec(scenario="ci_short", mode=mode, time_limit_s=60.0, record=True)
     stack = TwoHostStack(hosts, spec, tmp_path / "two", LinkSettings())
     outage_s = 2.0
     try:
@@ -160,6 +175,7 @@ def test_offboard_link_down_for_2_s_robot_holds_then_planning_rejoins(hosts, tmp
     assert stack.counters("wbc").get("steps_without_command", 0) >= 1
     window = [v for t, v in m.com_speed if t_cut_sim + 1.5 < t < t_cut_sim + outage_s + 1.5]
     figures = {
+        "mode": mode,
         "CoM speed m/s at the link cut / lowest in the outage": (
             round(next((v for t, v in reversed(m.com_speed) if t <= t_cut_sim), 0.0), 2),
             round(min(window), 2) if window else None,
@@ -172,13 +188,13 @@ def test_offboard_link_down_for_2_s_robot_holds_then_planning_rejoins(hosts, tmp
         "recorder missed": rec.get("missed", 0),
         "relay resets / refused": (stack.relay.resets, stack.relay.refused),
     }
-    print(json.dumps(figures, indent=1))
     (tmp_path / "two" / "disconnect.json").write_text(json.dumps(figures, indent=1))
     assert rec.get("missed", 0) > 0, "the recorder saw no gap: was the link really down?"
     gaps = {}
     for f in sorted((tmp_path / "two" / "recording").glob("*.mcap")):
         gaps.update(McapFile(f).metadata().get("digitnav.recorder.gaps", {}))
     assert any("state/robot" in k for k in gaps), gaps
+    return figures
 
 
 def gap_sim_s(step_cmds: list[tuple[float, float, float]], after: float) -> float:
