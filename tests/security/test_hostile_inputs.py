@@ -90,13 +90,18 @@ def test_states_from_another_timeline_do_not_reset_the_gait(wbc_sim_intruder):
     core = SimCore(sim_config(crowd={"scenario": ""}))
     for _ in range(50):
         core.step_tick()
+    # the WBC is on the real timeline first: from another session, the fakes could otherwise all
+    # arrive before the first real state, and the first state seen starts the timeline
+    real.publish(_state(core), sim_time_s=core.time_s)
+    assert wait_for(lambda: answered == [core.tick])
     fake_state = _state(SimCore(sim_config(crowd={"scenario": ""})))  # tick 0
     for _ in range(30):
         core.step_tick()
         real.publish(_state(core), sim_time_s=core.time_s)
         fake.publish(fake_state)
     # two sessions: the fakes may arrive after the last real state
-    assert wait_for(lambda: answered and answered[-1] == core.tick and svc.counters["state_tick_refused"] == 30)
+    refused = lambda: svc.counters["state_tick_refused"]  # noqa: E731
+    assert wait_for(lambda: answered[-1] == core.tick and refused() == 30), (answered[-3:], core.tick, refused())
     assert svc.counters["sim_restarts"] == 0
     assert 0 not in answered  # no command for the fake tick either
 
