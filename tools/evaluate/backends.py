@@ -132,8 +132,8 @@ def run_jobs(jobs: list[tuple], out: Path, backend: Backend, append: bool = Fals
     """Every job on ``backend``, one progress bar; ``results.jsonl`` written (``append``: added
     to) as they finish.
 
-    SIGINT/SIGTERM stop the whole tree within ~5 s: pending episodes are cancelled and running
-    ones stopped (``Backend.stop``)."""
+    SIGINT/SIGTERM stop the whole tree within ~5 s (8 s measured on a local Ray, with its own
+    shutdown): pending episodes are cancelled and running ones stopped (``Backend.stop``)."""
     results: list[dict] = []
     stop = threading.Event()
 
