@@ -72,7 +72,7 @@ def test_ray_backend_without_ray_says_how_to_get_it(monkeypatch: pytest.MonkeyPa
 #: compared exactly; the continuous figures vary from run to run by what the pool itself varies
 #: by (the planner and MPC are not in the sim's lockstep loop): on ci_short, time to goal over
 #: 9.1-10.1 s (seed 0 takes one of two ways round a pedestrian) and the closest approach over
-#: 1.19-1.33 m in twelve runs of either backend, quiet or beside a busy process
+#: 1.19-1.33 m in eleven runs of either backend, quiet or beside a busy process
 EXACT = ("scenario", "seed", "planner", "success", "goal_reached", "falls", "collisions", "end_reason", "error")
 
 
