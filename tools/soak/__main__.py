@@ -8,11 +8,10 @@ process after warm-up, and loop statistics over time (PNG). Nothing recorded may
 the table's "lost" column is expected to be 0 everywhere.
 
 Memory growth is measured on each process's private memory (``RssAnon`` in /proc, sampled
-here at 1 Hz), where a leak lives. RSS also counts the shared memory a process has mapped:
-Zenoh puts messages over 3 KB (a Path with every candidate) through a 16 MiB shared-memory
-pool that the publisher creates on its first such message and every local subscriber maps,
-so RSS steps by ~16-20 MB in each of them once, at whatever time that first message goes out.
-That shared part is reported on its own (``RssShmem``).
+here at 1 Hz), where a leak lives. RSS also counts mapped shared memory, e.g. a Zenoh
+shared-memory pool (off in the shipped configs, docs/ARCHITECTURE.md "How processes talk";
+with it on, each local subscriber's RSS steps by ~16-20 MB once, when the first payload over
+3 KB goes out). That shared part is reported on its own (``RssShmem``).
 """
 
 from __future__ import annotations
