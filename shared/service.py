@@ -36,6 +36,7 @@ from shared import msgs, topics
 from shared.config import ConfigError, load_dataclass
 from shared.counters import Counters, clamp_u64
 from shared.health import HEARTBEAT_PERIOD_OTHER_S, HEARTBEAT_PERIOD_S
+from shared.lockstep import LockstepError, Participant, Schedule, join_message
 from shared.loop import (
     CycleStats,
     FixedRateLoop,
@@ -53,7 +54,7 @@ C = TypeVar("C")
 REJECTING_MIN = 10  # messages received without one accepted, per diagnostics period
 REALTIME_WORKER_PRIORITY = 45  # below a fixed-rate loop's 50, above everything else
 #: topic families every service has, or that belong to a transport rather than to one service
-_GENERIC_FAMILIES = ("diag/", "events/", "health/", "link/", topics.BATCH_PREFIX)
+_GENERIC_FAMILIES = ("diag/", "events/", "health/", "link/", topics.BATCH_PREFIX, topics.LOCKSTEP_PREFIX)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +64,8 @@ class Ports:
     ``inputs``/``outputs``: the topics it subscribes to and publishes (its own diagnostics,
     events and heartbeat are implied). ``trigger``: the input whose messages drive an
     input-driven service. ``rate``: what paces it, in words, for the README's process table.
+    ``lockstep``: how it takes part in deterministic lockstep (shared/lockstep.py); None: it does
+    not shape the episode (the recorder), or it is the clock (the sim).
     ``Service.run`` checks after ``configure()`` that what was wired is exactly what is declared
     (``PortsError`` otherwise), and tests/test_repository.py checks the README's table against
     every declaration.
@@ -72,6 +75,7 @@ class Ports:
     outputs: tuple[Topic, ...] = ()
     trigger: Topic | None = None
     rate: str = ""
+    lockstep: Schedule | None = None
 
     def input_keys(self) -> set[str]:
         return {t.key for t in self.inputs}
@@ -173,6 +177,62 @@ class Service:
         self._intake_marks: dict[str, tuple[int, int]] = {}  # received, accepted at the last diagnostics
         self._rejecting = False
         self.diag_period_s = 1.0
+        #: this service's end of deterministic lockstep (``use_lockstep``); None: real time
+        self.lockstep: Participant | None = None
+
+    # -- lockstep -----------------------------------------------------------
+    def use_lockstep(self, latency_ticks: int | None = None, wait_s: float = 60.0) -> Participant:
+        """Take part in deterministic lockstep (shared/lockstep.py): decide only on the sim's ticks,
+        on exactly the inputs it names. ``latency_ticks`` overrides the declared latency;
+        ``wait_s``: how long a tick may wait for an input before it is an error. Call before
+        ``run``."""
+        sched = self.ports.lockstep if self.ports is not None else None
+        if sched is None:
+            raise ValueError(f"{self.name} declares no lockstep schedule (Ports.lockstep)")
+        if latency_ticks is not None:
+            sched = dataclasses.replace(sched, latency_ticks=latency_ticks)
+        self.lockstep_schedule = sched
+        trig = self.ports.trigger.key if self.ports.trigger is not None else ""
+        join = join_message(self.name, sched, trig, sorted(self.ports.input_keys()), sorted(self.ports.output_keys()))
+        self.lockstep = Participant(self.bus, self.name, join, wait_s)
+        return self.lockstep
+
+    def lockstep_ready(self) -> bool:
+        """Whether this participant can take its first tick (the WBC: once its link is up)."""
+        return True
+
+    def lockstep_decide(self, tick: msgs.LockstepTick, inputs: dict[str, Message]) -> Sequence[Output]:
+        """One lockstep decision on the marked inputs: ``update`` at the trigger's simulation time
+        (the tick's when the service has no trigger or the tick names none)."""
+        by_topic = {t: inputs[t.key] for t in self._inputs if t.key in inputs}
+        t_s = self.trigger_time_s(by_topic)
+        return self.update(by_topic, tick.header.sim_time_s if t_s is None else t_s)
+
+    def _serve_lockstep(self) -> None:
+        ls = self.lockstep
+        join = threading.Thread(
+            target=ls.join_until_ticked, args=(self.lockstep_ready, lambda: self.stopping), daemon=True
+        )
+        join.start()
+        while not self.stopping:
+            tick = ls.next_tick(lambda: self.stopping)
+            if tick is None:
+                return
+            t0 = time.monotonic_ns()
+            try:
+                outs = self.lockstep_decide(tick, ls.resolve(tick, lambda: self.stopping))
+            except LockstepError as exc:
+                if self.stopping:
+                    return
+                self.counters.inc("lockstep_errors")
+                self.emit_event(msgs.EventType.EVENT_FAULT, f"lockstep: {exc}", sim_time_s=tick.header.sim_time_s)
+                ls.answer(tick.tick, (), error=str(exc))
+                continue
+            self.publish(outs)
+            # a message without our header (a Foxglove scene) is nobody's lockstep input
+            marks = [(o.topic.key, o.msg.header.source, o.msg.header.seq) for o in outs if msgs.has_header(type(o.msg))]
+            ls.answer(tick.tick, marks)
+            self.stats.record(t0, time.monotonic_ns())
 
     # -- hooks ------------------------------------------------------------
     def configure(self) -> None:
@@ -238,7 +298,7 @@ class Service:
         """Subscribe a declared input into a latest-value slot that ``gather`` reads. ``validate``
         runs on the receive thread (False: dropped and counted); ``via``: another transport
         (the low-level link) instead of the bus."""
-        slot = Latest(validate)
+        slot = Latest(validate) if self.lockstep is None else self.lockstep.history(topic, validate)
         (via or self.bus).subscribe(topic, slot)
         self._inputs[topic] = (slot, max_age_s)
         return slot
@@ -278,6 +338,8 @@ class Service:
     def stop(self) -> None:
         self._stop.set()
         self._wake.set()  # an input-driven main thread sees the stop at once
+        if self.lockstep is not None:
+            self.lockstep.wake()
         if self._loop is not None:
             self._loop.stop()
 
@@ -336,8 +398,8 @@ class Service:
         """A fixed-rate loop that has not started a cycle for 3 periods (at least 50 ms) is
         stuck: its heartbeat pauses so the supervisor reports it. Input-driven services may
         legitimately idle (no input), so only their process is vouched for."""
-        if not self.rate_hz or self.stats.cycles == 0:
-            return True
+        if not self.rate_hz or self.stats.cycles == 0 or self.lockstep is not None:
+            return True  # lockstep: idle until the sim's next tick is not a stall
         limit_ns = max(3e9 / self.rate_hz, 5e7)
         return now_ns - self.stats.last_start_ns <= limit_ns
 
@@ -388,7 +450,9 @@ class Service:
         beat = threading.Thread(target=self._heartbeat_loop, name=f"{self.name}-heartbeat", daemon=True)
         beat.start()
         try:
-            if self.rate_hz:
+            if self.lockstep is not None:
+                self._serve_lockstep()
+            elif self.rate_hz:
                 self._loop = FixedRateLoop(self.rate_hz, self.step, stats=self.stats)
                 if self._stop.is_set():
                     self._loop.stop()
@@ -439,6 +503,18 @@ def base_argparser(description: str, default_config: Path | None) -> argparse.Ar
     ap.add_argument("--zenoh-config", default=None, help="Zenoh JSON5 config file")
     ap.add_argument("--router", default=None, help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447")
     ap.add_argument("--realtime", action="store_true", help="request SCHED_FIFO for the loop thread")
+    ap.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="take part in the sim's deterministic lockstep: decide only on its ticks (shared/lockstep.py)",
+    )
+    ap.add_argument(
+        "--lockstep-latency",
+        type=int,
+        default=None,
+        metavar="TICKS",
+        help="with --lockstep: ticks from a decision to its effect (default: the service's declared latency)",
+    )
     return ap
 
 
@@ -472,6 +548,8 @@ def run_service(
         return 2
     try:
         service = factory(bus, cfg, args)
+        if args.lockstep:
+            service.use_lockstep(args.lockstep_latency)
         service.run()
     except (ConfigError, ValueError) as exc:
         print(f"{type(exc).__name__}: {exc}", file=sys.stderr)

@@ -67,6 +67,24 @@ def link_offer(service: str) -> Topic:
     return Topic(f"link/{service}", msgs.LinkOffer, QoS.PLAN)
 
 
+LOCKSTEP_PREFIX = "lockstep/"
+
+
+def lockstep_tick(service: str) -> Topic:
+    """Sim -> participant: decide for this tick on these inputs (shared/lockstep.py)."""
+    return Topic(f"{LOCKSTEP_PREFIX}tick/{service}", msgs.LockstepTick, QoS.PLAN)
+
+
+def lockstep_done(service: str) -> Topic:
+    """Participant -> sim: the decision for a tick is out, and what it published."""
+    return Topic(f"{LOCKSTEP_PREFIX}done/{service}", msgs.LockstepDone, QoS.PLAN)
+
+
+def lockstep_join(service: str) -> Topic:
+    """Participant -> sim, until its first tick: its schedule and ports."""
+    return Topic(f"{LOCKSTEP_PREFIX}join/{service}", msgs.LockstepJoin, QoS.PLAN)
+
+
 BATCH_PREFIX = "batch/"
 
 
@@ -86,6 +104,7 @@ def batched_topic(relative_key: str) -> Topic | None:
 # the module's fixed topics by key (the constants above; per-service families are functions)
 _BY_KEY = {t.key: t for t in list(globals().values()) if isinstance(t, Topic)}
 _PER_SERVICE = {"diag": diagnostics, "events": events, "health": heartbeat, "link": link_offer}
+_LOCKSTEP = {"tick": lockstep_tick, "done": lockstep_done, "join": lockstep_join}
 
 
 def registered(relative_key: str) -> Topic | None:
@@ -102,6 +121,10 @@ def topic_of(relative_key: str) -> Topic | None:
     if inner is not None:
         return batch_of(inner)
     head, _, svc = relative_key.partition("/")
+    if head == "lockstep":
+        head, _, svc = svc.partition("/")
+        make = _LOCKSTEP.get(head)
+        return make(svc) if make is not None and svc and "/" not in svc else None
     make = _PER_SERVICE.get(head)
     return make(svc) if make is not None and svc and "/" not in svc else None
 

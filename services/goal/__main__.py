@@ -19,13 +19,19 @@ from collections.abc import Sequence
 
 from services.goal.ids import new_goal_id
 from shared import msgs, topics
+from shared.lockstep import Schedule
 from shared.service import Inputs, Output, Ports, Service, base_argparser
 from shared.transport import Bus, TransportError
 
 
 class GoalService(Service):
     name = "goal"
-    ports = Ports(inputs=(topics.GOAL,), outputs=(topics.GOAL,), rate="1 Hz")
+    ports = Ports(
+        inputs=(topics.GOAL,),
+        outputs=(topics.GOAL,),
+        rate="1 Hz",
+        lockstep=Schedule(period_ticks=1000, latency_ticks=1),  # 1 Hz of simulation time, from tick 0
+    )
 
     def __init__(self, bus: Bus | None, goal: msgs.Goal) -> None:
         super().__init__(bus, 1.0)
@@ -54,6 +60,12 @@ def main(argv: list[str] | None = None) -> int:
     serve.add_argument("--x", type=float, required=True)
     serve.add_argument("--y", type=float, required=True)
     serve.add_argument("--tolerance", type=float, default=0.3)
+    serve.add_argument(
+        "--goal-id",
+        type=int,
+        default=None,
+        help="the goal's id (default: from the wall clock; lockstep episodes fix it)",
+    )
     send = sub.add_parser("send", parents=[base_argparser("", None)], add_help=False)
     send.add_argument("x", type=float)
     send.add_argument("y", type=float)
@@ -62,7 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     if not all(math.isfinite(v) for v in (args.x, args.y, args.tolerance)) or args.tolerance <= 0:
         print("error: goal x, y must be finite and tolerance > 0", file=sys.stderr)
         return 2
-    goal = msgs.Goal(x_m=args.x, y_m=args.y, tolerance_m=args.tolerance, goal_id=new_goal_id())
+    goal_id = getattr(args, "goal_id", None)
+    if goal_id is not None and not 0 < goal_id < 2**32:
+        print("error: --goal-id must be in 1..2^32-1", file=sys.stderr)
+        return 2
+    goal = msgs.Goal(x_m=args.x, y_m=args.y, tolerance_m=args.tolerance, goal_id=goal_id or new_goal_id())
     try:
         bus = Bus(
             "goal" if args.cmd == "serve" else "goal_cli",
@@ -75,7 +91,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         if args.cmd == "serve":
-            GoalService(bus, goal).run()
+            svc = GoalService(bus, goal)
+            if args.lockstep:
+                svc.use_lockstep(args.lockstep_latency)
+            svc.run()
         else:
             pub = bus.publisher(topics.GOAL)
             time.sleep(0.5)  # let the peers link up

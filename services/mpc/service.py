@@ -27,6 +27,7 @@ from services.mpc.config import MpcConfig
 from services.mpc.core import CrowdInput, MpcCore, PathInput, RobotStepState, StepCommandOut, StepMode
 from shared import msgs, topics
 from shared.limits import load_limits
+from shared.lockstep import Schedule
 from shared.ordering import JUMP, OUT_OF_ORDER, RESTART, OrderedStream
 from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service
 from shared.transport import Bus
@@ -37,6 +38,8 @@ GAIT_TIMEOUT_S = 0.5
 #: continue it (a restarted sim; one forged status must not reset the plan)
 SIM_TIME_MAX_JUMP_S = 5.0
 SIM_TIME_EVIDENCE = 3
+#: lockstep: gait status -> step command, in 1 ms ticks (the real-time p50 of that hop)
+LOCKSTEP_LATENCY_TICKS = 4
 
 _MODE = {
     StepMode.TRACK_PATH: msgs.StepMode.STEP_TRACK_PATH,
@@ -82,6 +85,8 @@ class MpcService(Service):
         outputs=(topics.STEP_COMMAND,),
         trigger=topics.GAIT,
         rate="every step + 10 Hz",
+        # lockstep: on each gait status; its step command acts LOCKSTEP_LATENCY_TICKS later
+        lockstep=Schedule(period_ticks=0, latency_ticks=LOCKSTEP_LATENCY_TICKS),
     )
 
     def __init__(self, bus: Bus | None, config: MpcConfig) -> None:

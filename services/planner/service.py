@@ -33,6 +33,7 @@ from services.planner.config import PlannerServiceConfig
 from services.planner.service_core import PlannerCore, PlannerCoreConfig
 from shared import msgs, topics
 from shared.limits import load_limits
+from shared.lockstep import Schedule
 from shared.ordering import JUMP, OUT_OF_ORDER, RESTART, OrderedStream
 from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service
 from shared.transport import Bus
@@ -42,6 +43,8 @@ HISTORY_LEN = 8
 #: it (a restarted sim); a single pose out of line is refused
 POSE_TIME_MAX_JUMP_S = 5.0
 POSE_TIME_EVIDENCE = 3
+#: lockstep: pose -> path, in 1 ms ticks (the real-time p50 of that hop)
+LOCKSTEP_LATENCY_TICKS = 25
 
 
 def sway_free_position(samples: np.ndarray, t_now_s: float, window_s: float) -> np.ndarray:
@@ -67,6 +70,9 @@ class PlannerService(Service):
         outputs=(topics.PATH,),
         trigger=topics.BASE_POSE,
         rate="2.5 Hz (sim time)",
+        # lockstep: every 0.4 s from the first pose (tick 20 at 25 Hz), as in real time; the path
+        # acts LOCKSTEP_LATENCY_TICKS later
+        lockstep=Schedule(period_ticks=400, phase_ticks=20, latency_ticks=LOCKSTEP_LATENCY_TICKS),
     )
 
     def __init__(self, bus: Bus | None, config: PlannerServiceConfig) -> None:
@@ -130,7 +136,10 @@ class PlannerService(Service):
 
     def _sample_histories(self, pose: msgs.BasePose, crowd: msgs.CrowdState | None, t_s: float) -> None:
         with self._poses_lock:
-            poses = np.asarray(self._poses, dtype=float) if self._poses else None
+            # up to now only: in lockstep the next poses may already be here
+            poses = np.asarray([p for p in self._poses if p[0] <= t_s + 1e-9], dtype=float) if self._poses else None
+            if poses is not None and not len(poses):
+                poses = None
         if poses is None:  # only when called without the pose callback (tests)
             poses = np.array([[t_s, pose.x_m, pose.y_m, pose.vx_mps, pose.vy_mps]])
         self.robot_hist.append(tuple(sway_free_position(poses, t_s, self._cycle_s)))

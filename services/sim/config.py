@@ -38,14 +38,26 @@ class CommandConfig:
 
 @dataclasses.dataclass(frozen=True)
 class LockstepConfig:
-    RANGES = {"resend_s": POSITIVE, "max_wait_s": NON_NEGATIVE}  # max_wait_s 0 = wait forever
-    # Before the first command: republish the current state this often (wall clock), so a
-    # controller started after the sim still gets its first state.
-    resend_s: float = 0.1
-    # After the first command: no answer for this long (wall clock) -> the sim free-runs at the
-    # control rate holding the last command (counted misses, then damping after the timeout),
-    # and drops back to lockstep on the next answer. 0 = wait forever (strict determinism).
-    max_wait_s: float = 0.5
+    """Deterministic lockstep (shared/lockstep.py): the sim is the clock of every participant."""
+
+    RANGES = {"max_wait_s": NON_NEGATIVE, "stop_after_goal_s": ANY}
+    #: the services that shape the episode: the sim starts tick 0 when every one has joined, and
+    #: publishes a tick only when each answer due by then is in. The WBC (every tick) is required.
+    participants: tuple[str, ...] = ("wbc", "mpc", "planner", "goal", "viz")
+    #: a participant that has not joined, or not answered, for this long (wall clock) is an error
+    #: that stops the sim with its name; it never changes what a run computes. 0 = wait forever.
+    max_wait_s: float = 60.0
+    #: stop this many simulation seconds after the goal is reached (< 0: keep running), so an
+    #: episode ends at the same tick every time
+    stop_after_goal_s: float = -1.0
+    #: stop at the tick the robot falls
+    stop_on_fall: bool = False
+
+    def validate(self) -> None:
+        if "wbc" not in self.participants:
+            raise ValueError("lockstep.participants: must include wbc (the controller answering every state)")
+        if len(set(self.participants)) != len(self.participants):
+            raise ValueError(f"lockstep.participants: a name twice in {list(self.participants)}")
 
 
 @dataclasses.dataclass(frozen=True)

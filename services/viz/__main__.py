@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from shared import msgs, topics
+from shared.lockstep import Schedule
 from shared.service import NO_OUTPUT, Inputs, Output, Ports, Service, run_service
 from shared.transport import Bus
 
@@ -40,11 +41,14 @@ class VizService(Service):
         inputs=(topics.PATH, topics.STEP_COMMAND, topics.GAIT),
         outputs=(topics.PLAN_SCENE,),
         rate="5 Hz",
+        lockstep=Schedule(period_ticks=200, latency_ticks=1),  # 5 Hz of simulation time
     )
 
     def __init__(self, bus: Bus | None) -> None:
         super().__init__(bus, 5.0)
-        self.footsteps: collections.deque = collections.deque(maxlen=FOOTSTEPS_KEPT)
+        # (sim time, x, y) of every step's foothold; twice what is drawn, because in lockstep the
+        # next steps' statuses may already be here: only those up to the tick are drawn
+        self.footsteps: collections.deque = collections.deque(maxlen=2 * FOOTSTEPS_KEPT)
         self._last_step_index = -1
 
     def configure(self) -> None:
@@ -57,10 +61,10 @@ class VizService(Service):
     def note_footstep(self, g: msgs.GaitStatus) -> bool:
         if g.step_index != self._last_step_index and len(g.stance_foot_position_m) == 3:
             self._last_step_index = g.step_index
-            self.footsteps.append((g.stance_foot_position_m[0], g.stance_foot_position_m[1]))
+            self.footsteps.append((g.header.sim_time_s, g.stance_foot_position_m[0], g.stance_foot_position_m[1]))
         return True
 
-    def build(self, inputs: Inputs) -> SceneUpdate:
+    def build(self, inputs: Inputs, t_s: float = float("inf")) -> SceneUpdate:
         m = SceneUpdate()
         path = inputs.get(topics.PATH)
         if path is not None:
@@ -79,9 +83,11 @@ class VizService(Service):
                 sph.pose.orientation.w = 1.0
                 sph.size.x = sph.size.y = sph.size.z = 0.06
                 sph.color.r, sph.color.g, sph.color.b, sph.color.a = 0.2, 0.4, 1.0, 1.0
-        if self.footsteps:
+        # a snapshot (the gait callback appends on Zenoh's thread) of the footholds up to now
+        steps = [(x, y) for t, x, y in tuple(self.footsteps) if t <= t_s + 1e-9][-FOOTSTEPS_KEPT:]
+        if steps:
             e = m.entities.add(id="footsteps", frame_id="world")
-            for x, y in tuple(self.footsteps):  # a snapshot: the gait callback appends on Zenoh's thread
+            for x, y in steps:
                 c = e.cubes.add()
                 c.pose.position.x, c.pose.position.y, c.pose.position.z = x, y, 0.01
                 c.pose.orientation.w = 1.0
@@ -90,7 +96,7 @@ class VizService(Service):
         return m
 
     def update(self, inputs: Inputs, t_s: float) -> Sequence[Output]:
-        scene = self.build(inputs)
+        scene = self.build(inputs, t_s if self.lockstep is not None else float("inf"))
         return (Output(topics.PLAN_SCENE, scene),) if scene.entities else NO_OUTPUT
 
 

@@ -40,6 +40,7 @@ from services.wbc.estimator import EstimateError
 from services.wbc.gait import GaitMode as CtrlMode
 from services.wbc.rt_guard import RtGuard
 from shared import msgs, topics
+from shared.lockstep import Schedule
 from shared.lowlevel import LowLevelLink
 from shared.ordering import JUMP, OUT_OF_ORDER, RESTART, OrderedStream
 from shared.service import Inputs, Output, Ports, Service
@@ -85,6 +86,8 @@ class WbcService(Service):
         outputs=(topics.JOINT_COMMAND, topics.GAIT),
         trigger=topics.ROBOT_STATE,
         rate="each state (1 kHz)",
+        # every tick: it answers each state; a lockstep tick tells it which step command is in force
+        lockstep=Schedule(period_ticks=1, latency_ticks=1),
     )
 
     def __init__(self, bus: Bus | None, config: WbcConfig, realtime: bool = False) -> None:
@@ -126,6 +129,7 @@ class WbcService(Service):
         self._last_step_count = -1
         self._step_cmd: msgs.StepCommand | None = None
         self._step_cmd_arrival_ns = 0
+        self._step_cmd_in_force_s = 0.0  # lockstep: the sim time the command took effect
         self._step_cmd_forwarded_seq = 0
         self._step_cmd_timeout_ns = int(config.service.step_command_timeout_s * 1e9)
         self._ticks = OrderedStream(TICK_MAX_JUMP, TICK_EVIDENCE)
@@ -140,7 +144,13 @@ class WbcService(Service):
         self.output(topics.JOINT_COMMAND, via=self._link)
         # telemetry from the real-time loop: put on the Bus's sender thread (never waits here)
         self.output(topics.GAIT, deferred=self.realtime_requested)
-        self.bus.subscribe(topics.STEP_COMMAND, self._on_step_command)
+        if self.lockstep is None:
+            self.bus.subscribe(topics.STEP_COMMAND, self._on_step_command)
+        else:
+            # lockstep: a step command acts from the tick the sim names, not from its arrival
+            self.bus.subscribe(
+                topics.STEP_COMMAND, self.lockstep.history(topics.STEP_COMMAND, self._valid_step_command)
+            )
         (self._link or self.bus).subscribe(topics.ROBOT_STATE, self._on_state)
         # a restarted sim may re-send one tick until it is answered (no in-order evidence): its
         # liveliness token going and coming back is the evidence
@@ -149,9 +159,14 @@ class WbcService(Service):
             self._link.start_receiver()  # before Service.run promotes the process's threads
 
     # -- inputs (receive threads) -------------------------------------------------
+    @staticmethod
+    def _valid_step_command(cmd: msgs.StepCommand) -> bool:
+        # out of any physical range: dropped and counted as rejected
+        return abs(cmd.heading_change_rad) <= math.pi and abs(cmd.sagittal_velocity_mps) <= 3.0
+
     def _on_step_command(self, cmd: msgs.StepCommand) -> bool:
-        if abs(cmd.heading_change_rad) > math.pi or abs(cmd.sagittal_velocity_mps) > 3.0:
-            return False  # out of any physical range: dropped and counted as rejected
+        if not self._valid_step_command(cmd):
+            return False
         self._step_cmd = cmd
         self._step_cmd_arrival_ns = time.monotonic_ns()
         return True
@@ -166,7 +181,14 @@ class WbcService(Service):
         inputs = self._inputs_now
         inputs[topics.ROBOT_STATE] = state
         cmd = self._step_cmd
-        if cmd is not None and t0 - self._step_cmd_arrival_ns > self._step_cmd_timeout_ns:
+        if self.lockstep is not None:
+            old = (
+                cmd is not None
+                and state.header.sim_time_s - self._step_cmd_in_force_s > self._step_cmd_timeout_ns * 1e-9
+            )
+        else:
+            old = cmd is not None and t0 - self._step_cmd_arrival_ns > self._step_cmd_timeout_ns
+        if old:
             if cmd.header.seq != self._step_cmd_forwarded_seq:
                 self.counters.inc("step_command_stale")
                 self._step_cmd_forwarded_seq = cmd.header.seq
@@ -175,9 +197,28 @@ class WbcService(Service):
             inputs.pop(topics.STEP_COMMAND, None)
         else:
             inputs[topics.STEP_COMMAND] = cmd
-        self.publish(self.update(inputs, state.header.sim_time_s))
+        outs = self.update(inputs, state.header.sim_time_s)
+        if self.lockstep is not None:
+            # the gait status first, and its seq in the command: the sim triggers the MPC on it
+            self.publish(outs[1:])
+            self._cmd.gait_seq = outs[1].msg.header.seq if len(outs) > 1 else 0
+            outs = outs[:1]
+        self.publish(outs)
         self.stats.record(t0, time.monotonic_ns(), missed=missed)
         return True
+
+    # -- lockstep ---------------------------------------------------------------------
+    def lockstep_ready(self) -> bool:
+        return self._link is None or self._link.connected
+
+    def lockstep_decide(self, tick: msgs.LockstepTick, inputs: dict) -> Sequence[Output]:
+        """The sim names the step command in force from this tick on (before it sends the tick's
+        state): it is taken as if it had just arrived."""
+        cmd = inputs.get(topics.STEP_COMMAND.key)
+        if cmd is not None:
+            self._step_cmd = cmd
+            self._step_cmd_in_force_s = tick.header.sim_time_s
+        return ()
 
     def admit_state(self, state: msgs.RobotState, now_ns: int) -> str:
         """Whether a received state is acted on: ``ADMITTED``, ``REJECTED_SHAPE`` (counted drop)

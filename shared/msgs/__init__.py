@@ -13,6 +13,7 @@ from google.protobuf.message import Message
 
 from shared.msgs.crowd_pb2 import CrowdState
 from shared.msgs.header_pb2 import Header
+from shared.msgs.lockstep_pb2 import LockstepDone, LockstepJoin, LockstepMark, LockstepTick
 from shared.msgs.plan_pb2 import Goal, Path, PathSample, StepCommand, StepMode
 from shared.msgs.robot_pb2 import BasePose, Foot, GaitMode, GaitStatus, JointCommand, RobotState
 from shared.msgs.system_pb2 import (
@@ -45,6 +46,9 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         Clock,
         LinkOffer,
         Batch,
+        LockstepTick,
+        LockstepDone,
+        LockstepJoin,
         SceneUpdate,
         FrameTransforms,
     )
@@ -91,6 +95,10 @@ __all__ = [
     "JointCommand",
     "Latency",
     "LinkOffer",
+    "LockstepDone",
+    "LockstepJoin",
+    "LockstepMark",
+    "LockstepTick",
     "LoopStats",
     "Path",
     "PathSample",

@@ -22,6 +22,7 @@ NUM_JOINTS = 20  # robot_model.NUM_JOINTS (tests/shared/test_msgs.py checks they
 MAX_PEOPLE = 1024  # pedestrians in one crowd message (ETH/UCY's busiest frame has < 100)
 MAX_HORIZON = 64  # planner waypoints / MPC horizon points (8 and 9 in use)
 MAX_SAMPLES = 256  # planner candidate paths in one Path (20-23 in use: samples, mode, arrival)
+MAX_PORTS = 32  # inputs or outputs of one service (lockstep marks)
 NAME = (0, 64)  # service names, sources, schema-like identifiers
 TEXT = (0, 1024)  # human-readable text
 JOINTS = (NUM_JOINTS, NUM_JOINTS)
@@ -82,6 +83,15 @@ BOUNDS: dict[str, dict[str, tuple[int, int]]] = {
     "digitnav.Heartbeat": {"service": NAME},
     "digitnav.LinkOffer": {"address": NAME},
     "digitnav.Batch": {"items": (0, 1000), "stamp_ns": (0, 1000)},
+    "digitnav.LockstepMark": {"topic": NAME, "source": NAME},
+    "digitnav.LockstepTick": {"inputs": (0, MAX_PORTS)},
+    "digitnav.LockstepDone": {"outputs": (0, MAX_PORTS), "error": TEXT},
+    "digitnav.LockstepJoin": {
+        "participant": NAME,
+        "trigger": NAME,
+        "inputs": (0, MAX_PORTS),
+        "outputs": (0, MAX_PORTS),
+    },
 }
 
 

@@ -73,14 +73,16 @@ class RobotState(_message.Message):
     def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., joint_position_rad: _Optional[_Iterable[float]] = ..., joint_velocity_radps: _Optional[_Iterable[float]] = ..., joint_torque_nm: _Optional[_Iterable[float]] = ..., imu_quat_wxyz: _Optional[_Iterable[float]] = ..., imu_gyro_radps: _Optional[_Iterable[float]] = ..., imu_angular_accel_radps2: _Optional[_Iterable[float]] = ..., imu_linear_accel_mps2: _Optional[_Iterable[float]] = ..., gt_base_position_m: _Optional[_Iterable[float]] = ..., gt_base_quat_wxyz: _Optional[_Iterable[float]] = ..., gt_base_linvel_world_mps: _Optional[_Iterable[float]] = ..., gt_base_angvel_body_radps: _Optional[_Iterable[float]] = ..., left_foot_force_n: _Optional[_Iterable[float]] = ..., right_foot_force_n: _Optional[_Iterable[float]] = ..., tick: _Optional[int] = ..., missed_commands: _Optional[int] = ..., damping_active: _Optional[bool] = ...) -> None: ...
 
 class JointCommand(_message.Message):
-    __slots__ = ("header", "torque_nm", "for_tick")
+    __slots__ = ("header", "torque_nm", "for_tick", "gait_seq")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     TORQUE_NM_FIELD_NUMBER: _ClassVar[int]
     FOR_TICK_FIELD_NUMBER: _ClassVar[int]
+    GAIT_SEQ_FIELD_NUMBER: _ClassVar[int]
     header: _header_pb2.Header
     torque_nm: _containers.RepeatedScalarFieldContainer[float]
     for_tick: int
-    def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., torque_nm: _Optional[_Iterable[float]] = ..., for_tick: _Optional[int] = ...) -> None: ...
+    gait_seq: int
+    def __init__(self, header: _Optional[_Union[_header_pb2.Header, _Mapping]] = ..., torque_nm: _Optional[_Iterable[float]] = ..., for_tick: _Optional[int] = ..., gait_seq: _Optional[int] = ...) -> None: ...
 
 class BasePose(_message.Message):
     __slots__ = ("header", "x_m", "y_m", "z_m", "yaw_rad", "vx_mps", "vy_mps", "yaw_rate_radps", "ground_truth")

@@ -69,11 +69,23 @@ def test_ray_backend_without_ray_says_how_to_get_it(monkeypatch: pytest.MonkeyPa
         backends.RayBackend("", 1)
 
 
-#: compared exactly; the continuous figures vary from run to run by what the pool itself varies
-#: by (the planner and MPC are not in the sim's lockstep loop): on ci_short, time to goal over
-#: 9.1-10.1 s (seed 0 takes one of two ways round a pedestrian) and the closest approach over
-#: 1.19-1.33 m in eleven runs of either backend, quiet or beside a busy process
-EXACT = ("scenario", "seed", "planner", "success", "goal_reached", "falls", "collisions", "end_reason", "error")
+#: compared exactly: lockstep episodes are deterministic, so every field that comes from the log
+#: is the same whichever backend or worker count ran it (the digest covers the log itself)
+EXACT = (
+    "scenario",
+    "seed",
+    "planner",
+    "success",
+    "goal_reached",
+    "falls",
+    "collisions",
+    "end_reason",
+    "error",
+    "digest",
+    "time_to_goal_s",
+    "min_distance_m",
+    "path_length_m",
+)
 
 
 def _evaluate_in_netns(args: list[str], home: Path) -> subprocess.CompletedProcess:
@@ -94,26 +106,51 @@ def test_ray_runs_the_same_episodes_as_the_pool(tmp_path: Path) -> None:
     probe = subprocess.run(["unshare", "--net", "true"], capture_output=True, text=True)
     if probe.returncode != 0:
         pytest.skip(f"cannot create a network namespace here: {probe.stderr.strip()}")
-    common = ["--scenarios", "ci_short", "--seeds", "2", "--planners", "stl", "--workers", "2", "--time-limit", "25"]
+    common = ["--scenarios", "ci_short", "--seeds", "2", "--planners", "stl", "--time-limit", "25"]
     rows = {}
-    for name, extra in (("pool", []), ("ray", ["--ray"])):
+    runs = (("pool", ["--workers", "2"]), ("pool1", ["--workers", "1"]), ("ray", ["--workers", "2", "--ray"]))
+    for name, extra in runs:
         done = _evaluate_in_netns([*common, *extra, "--out", str(tmp_path / name)], tmp_path / "home")
         assert done.returncode == 0, done.stderr[-3000:]
         lines = (tmp_path / name / "results.jsonl").read_text().splitlines()
         rows[name] = {(r["scenario"], r["seed"]): r for r in map(json.loads, lines)}
         assert (tmp_path / name / "summary.md").is_file()
-    assert rows["pool"].keys() == rows["ray"].keys() and len(rows["pool"]) == 2
+    assert rows["pool"].keys() == rows["ray"].keys() == rows["pool1"].keys() and len(rows["pool"]) == 2
     for key, pool in rows["pool"].items():
         ray = rows["ray"][key]
+        assert pool["digest"], key
         assert {k: pool.get(k) for k in EXACT} == {k: ray.get(k) for k in EXACT}, key
+        assert {k: pool.get(k) for k in EXACT} == {k: rows["pool1"][key].get(k) for k in EXACT}, key
         assert pool["success"], f"{key}: the ci_short episode failed: {pool.get('end_reason')}"
         # each backend stopped its stack by signal: a SIGKILLed recorder would leave no summary
         assert pool["killed_on_stop"] == [] and ray["killed_on_stop"] == [], key
         for row in (pool, ray):
             with open(row["mcap"], "rb") as fh:
                 assert make_reader(fh).get_summary() is not None, row["mcap"]
-        assert ray["time_to_goal_s"] == pytest.approx(pool["time_to_goal_s"], rel=0.2)
-        assert ray["min_distance_m"] == pytest.approx(pool["min_distance_m"], abs=0.25)
+    seeds = {r["digest"] for r in rows["pool"].values()}
+    assert len(seeds) == 2, "the two seeds gave the same episode: the seed does not reach the crowd"
+
+
+@pytest.mark.slow
+def test_rerun_reproduces_an_episode_of_a_sweep(tmp_path: Path) -> None:
+    """``--rerun DIR --episode N`` runs the stored spec again and finds the stored digest."""
+    sweep = tmp_path / "sweep"
+    args = ["--scenarios", "ci_short", "--seeds", "1", "--planners", "stl", "--workers", "1", "--time-limit", "25"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    run = [sys.executable, "-m", "tools.evaluate"]
+    done = subprocess.run([*run, *args, "--out", str(sweep)], cwd=REPO, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    row = json.loads((sweep / "results.jsonl").read_text().splitlines()[0])
+    assert row["digest"] and row["spec"]["seed"] == 0 and row["spec"]["mode"] == "lockstep"
+    listing = subprocess.run([*run, "--rerun", str(sweep)], cwd=REPO, env=env, capture_output=True, text=True)
+    assert listing.returncode == 0 and row["digest"][:16] in listing.stdout, listing.stdout
+    again = subprocess.run(
+        [*run, "--rerun", str(sweep), "--episode", "0"], cwd=REPO, env=env, capture_output=True, text=True
+    )
+    assert again.returncode == 0, again.stdout + again.stderr[-3000:]
+    assert f"digest reproduced: {row['digest']}" in again.stdout
+    bad = subprocess.run([*run, "--rerun", str(sweep), "--episode", "7"], cwd=REPO, capture_output=True, text=True)
+    assert bad.returncode == 2 and "episodes 0..0" in bad.stderr
 
 
 def test_a_resumed_sweep_keeps_what_finished_and_appends_the_rest(tmp_path: Path) -> None:

@@ -55,7 +55,14 @@ def test_full_stack_lockstep_reaches_goal(tmp_path):
 def test_goal_stop_stand_then_new_goal_walks_again(tmp_path):
     """Long-lived operation: goal reached -> MPC STOP -> the WBC stands; a new goal (as
     ``python -m services.goal send X Y`` publishes it) -> it walks again and gets there."""
-    spec = EpisodeSpec(scenario="ci_short", mode="lockstep", time_limit_s=60.0, record=False)
+    # lockstep would end the episode a second after the first goal: here it goes on to the second
+    spec = EpisodeSpec(
+        scenario="ci_short",
+        mode="lockstep",
+        time_limit_s=60.0,
+        record=False,
+        overrides=(("sim", "lockstep.stop_after_goal_s=-1.0"),),
+    )
     port = free_port()
     env = dict(os.environ, **{ENV_ROUTER: f"tcp/127.0.0.1:{port}", "OMP_NUM_THREADS": "1"})
     namespace = f"goal{os.getpid()}_{port}"

@@ -13,6 +13,7 @@ from services.sim.config import SimConfig
 from services.sim.service import SimService
 from shared import msgs, topics
 from shared.config import from_dict
+from shared.lockstep import Schedule, join_message
 from shared.transport import Bus
 from tests.conftest import wait_for as _wait_for
 
@@ -34,8 +35,11 @@ HARDWARE_OFF = {
 
 
 def sim_config(**tables) -> SimConfig:
-    """SimConfig from nested dicts, validated like a TOML file; hardware model off unless given."""
+    """SimConfig from nested dicts, validated like a TOML file; hardware model off unless given;
+    in lockstep the controller is the only participant unless given."""
     tables.setdefault("hardware", HARDWARE_OFF)
+    if tables.get("mode") == "lockstep":
+        tables["lockstep"] = {"participants": ["wbc"], **tables.get("lockstep", {})}
     return from_dict(tables, SimConfig, "test")
 
 
@@ -47,10 +51,34 @@ def state_content(msg: msgs.RobotState) -> bytes:
     return copy.SerializeToString()
 
 
+class LockstepJoin:
+    """Joins the sim's lockstep as its every-tick controller ("wbc", the bus's name) until the
+    first state arrives, as the WBC service does (shared/lockstep.py)."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.first_state = threading.Event()
+        join = join_message(
+            bus.name, Schedule(1, 0, 1), topics.ROBOT_STATE.key, [topics.ROBOT_STATE.key], [topics.JOINT_COMMAND.key]
+        )
+        pub = bus.publisher(topics.lockstep_join(bus.name))
+        bus.subscribe(topics.ROBOT_STATE, lambda _m: self.first_state.set())
+
+        def repeat() -> None:
+            while not self.first_state.wait(0.1):
+                try:
+                    pub.publish(join)
+                except Exception:  # the bus closed: the test is over
+                    return
+
+        threading.Thread(target=repeat, daemon=True).start()
+
+
 class PdResponder:
-    """Answers every RobotState at once with the stand PD torques (for_tick = state tick)."""
+    """Answers every RobotState at once with the stand PD torques (for_tick = state tick); joins
+    lockstep as the WBC."""
 
     def __init__(self, bus: Bus, keep_content: bool = True) -> None:
+        self.join = LockstepJoin(bus)
         self.bus = bus
         self.pub = bus.publisher(topics.JOINT_COMMAND)
         self.cmd = msgs.JointCommand()

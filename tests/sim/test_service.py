@@ -11,7 +11,7 @@ import robot_model as rm
 from shared import msgs, topics
 from shared.transport import Bus
 from tests.conftest import wait_matched
-from tests.sim.helpers import PdResponder, running_service, sim_config, wait_for
+from tests.sim.helpers import LockstepJoin, PdResponder, running_service, sim_config, wait_for
 
 LOCKSTEP_TICKS = 300
 
@@ -42,7 +42,7 @@ def test_lockstep_is_deterministic_over_zenoh(router_endpoint: str, namespace: s
     assert first == second  # byte-identical state content (header excluded by definition)
     assert len(set(first.values())) == len(first)
     for c in (c1, c2):
-        assert c["ticks"] == LOCKSTEP_TICKS and c["missed_commands"] == 0 and c["free_run_ticks"] == 0
+        assert c["ticks"] == LOCKSTEP_TICKS and c["missed_commands"] == 0 and c["lockstep_ticks_sent"] == 0
     # Decimated topics at their rates: pose 25 Hz (ticks 20, 60, ...), crowd and scene 10 Hz.
     assert c1["pose"] == (LOCKSTEP_TICKS + 20) // 40 and c1["crowd"] == c1["scene"] == LOCKSTEP_TICKS // 100
 
@@ -52,6 +52,7 @@ def test_bad_commands_are_rejected_counted_and_never_applied(router_endpoint: st
     with Bus("sim", namespace=namespace) as sim_bus, Bus("wbc", namespace=namespace) as ctrl_bus:
         states: list[msgs.RobotState] = []
         ctrl_bus.subscribe(topics.ROBOT_STATE, states.append)
+        LockstepJoin(ctrl_bus)
         pub = ctrl_bus.publisher(topics.JOINT_COMMAND)
         with running_service(sim_bus, cfg) as svc:
             assert wait_for(lambda: states, 5.0), "no initial state"
@@ -114,8 +115,11 @@ def test_realtime_timeout_switches_to_damping(router_endpoint: str, namespace: s
         assert diag.loop.cycles > 300 and diag.loop.nominal_period_us == pytest.approx(1000.0)
 
 
-def test_lockstep_free_runs_into_damping_when_the_controller_stops(router_endpoint: str, namespace: str) -> None:
-    cfg = sim_config(mode="lockstep", crowd={"scenario": ""}, lockstep={"max_wait_s": 0.1})
+def test_lockstep_stops_with_an_error_naming_a_controller_that_stops_answering(
+    router_endpoint: str, namespace: str
+) -> None:
+    """No free run: the wall clock never changes what a lockstep episode computes."""
+    cfg = sim_config(mode="lockstep", crowd={"scenario": ""}, lockstep={"max_wait_s": 0.3})
     with Bus("sim", namespace=namespace) as sim_bus, Bus("wbc", namespace=namespace) as ctrl_bus:
         responder = PdResponder(ctrl_bus, keep_content=False)
         events: list[msgs.Event] = []
@@ -123,27 +127,44 @@ def test_lockstep_free_runs_into_damping_when_the_controller_stops(router_endpoi
         with running_service(sim_bus, cfg) as svc:
             assert wait_for(lambda: hasattr(svc, "core") and svc.core.tick >= 200, 10.0)
             responder.enabled = False
+            assert wait_for(lambda: svc.stopping, 5.0), "the sim went on without its controller"
             stopped_at = svc.core.tick
-            assert wait_for(lambda: svc.core.damping_active, 3.0)  # 0.1 s wait, then 20 free-run ticks
-            assert svc.free_run_ticks >= 20 and svc.core.missed_commands >= 20
-            # damping starts on the 20th tick without a command: exactly +20 when the last command
-            # was the one for the tick read as stopped_at (a '>' here failed on that, 234 vs 214)
-            assert svc.core.tick >= stopped_at + 20
-            responder.enabled = True
-            assert wait_for(lambda: not svc.core.damping_active, 3.0)
-            assert wait_for(lambda: svc.stats.cycles > 0 and not svc._free_run, 3.0)
+            assert "wbc did not answer tick" in svc.lockstep_error, svc.lockstep_error
+            assert svc.core.missed_commands == 0 and not svc.core.damping_active  # never free-ran
+            assert wait_for(lambda: any("lockstep stopped" in e.text for e in events), 3.0)
+        assert svc.core.tick == stopped_at
+        fault = next(e for e in events if "lockstep stopped" in e.text)
+        assert fault.type == msgs.EventType.EVENT_FAULT and "wbc" in fault.text
 
-            def kinds() -> list[tuple[str, str]]:
-                return [(msgs.EventType.Name(e.type), e.text) for e in events]
 
-            expected = (("EVENT_FAULT", "free-running"), ("EVENT_INFO", "resumed"), ("EVENT_MODE_CHANGE", "damping on"))
+def test_lockstep_names_a_participant_that_never_joins(router_endpoint: str, namespace: str) -> None:
+    cfg = sim_config(
+        mode="lockstep", crowd={"scenario": ""}, lockstep={"max_wait_s": 0.5, "participants": ["wbc", "mpc"]}
+    )
+    with Bus("sim", namespace=namespace) as sim_bus, Bus("wbc", namespace=namespace) as ctrl_bus:
+        responder = PdResponder(ctrl_bus, keep_content=False)
+        with running_service(sim_bus, cfg) as svc:
+            assert wait_for(lambda: svc.stopping, 5.0)
+            assert svc.lockstep_error == "no answer within 0.5 s from joins of mpc", svc.lockstep_error
+            assert svc.core.tick == 0 and not responder.states  # tick 0 never went out
 
-            def reported() -> bool:
-                seen = kinds()
-                return all(any(k == kind and text in t for k, t in seen) for kind, text in expected)
 
-            assert wait_for(reported, 3.0), kinds()
-        kinds_ = kinds()
-        assert any(k == "EVENT_FAULT" and "free-running" in t for k, t in kinds_), kinds_
-        assert any(k == "EVENT_INFO" and "resumed" in t for k, t in kinds_), kinds_
-        assert any(k == "EVENT_MODE_CHANGE" and "damping on" in t for k, t in kinds_), kinds_
+def test_lockstep_ignores_a_join_under_another_name(router_endpoint: str, namespace: str) -> None:
+    """A forged join (the publisher is not the participant it names) does not start the sim."""
+    from shared.lockstep import Schedule, join_message
+
+    cfg = sim_config(mode="lockstep", crowd={"scenario": ""}, lockstep={"max_wait_s": 0.0})
+    with Bus("sim", namespace=namespace) as sim_bus, Bus("intruder", namespace=namespace) as bad:
+        states: list[msgs.RobotState] = []
+        bad.subscribe(topics.ROBOT_STATE, states.append)
+        pub = bad.publisher(topics.lockstep_join("wbc"))
+        join = join_message("wbc", Schedule(1, 0, 1), topics.ROBOT_STATE.key, [topics.ROBOT_STATE.key], [])
+        with running_service(sim_bus, cfg) as svc:
+            for _ in range(10):
+                pub.publish(join)
+                wait_for(lambda: False, 0.05)
+            assert not states and svc.core.tick == 0
+            key = sim_bus.key(topics.lockstep_join("wbc").key)
+            assert wait_for(lambda: (sim_bus.counters.get(f"{key}:rejected") or 0) >= 1, 3.0), (
+                sim_bus.counters.as_dict()
+            )

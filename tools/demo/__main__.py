@@ -141,6 +141,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"degraded         : {why}")
     print(f"episode plot     : {png}")
     print(f"MCAP log         : {result.mcap or '-'}")
+    print(
+        f"episode digest   : {result.digest or '-'}"
+        + ("  (lockstep: the same seed and config give the same)" if args.mode == "lockstep" else "")
+    )
     print(f"wall time        : {time.monotonic() - t0:.1f} s")
     if result.error:
         print(f"error            : {result.error}")

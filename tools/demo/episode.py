@@ -37,7 +37,9 @@ import numpy as np
 from crowd_data.substitution import Substitution
 from services.sim.scenario import RobotSpec, load_scenario  # TODO(move to shared/): scenario files are shared data
 from shared import msgs, topics
+from shared.digest import episode_digest
 from shared.limits import load_limits
+from shared.mcap_io import McapReadError
 from shared.transport import ENV_ROUTER, Bus
 from shared.transport import free_loopback_port as free_port
 from tools.evaluate.contacts import contact_fields, find_contacts, no_fault_success
@@ -45,6 +47,14 @@ from tools.launch.launcher import Launcher
 from tools.launch.spec import LaunchSpec, load_launch
 
 STACK_FILE = Path(__file__).with_name("stack.toml")
+#: the services that take part in lockstep with the sim (shared/lockstep.py): every one that shapes
+#: the episode or its record; the recorder and the router only carry it
+LOCKSTEP_PARTICIPANTS = ("wbc", "mpc", "planner", "goal", "viz")
+#: a lockstep episode's sim stops this long after the time limit (the limit counts from the first
+#: pose, 20 ms in)
+LOCKSTEP_END_MARGIN_S = 0.1
+#: after a lockstep sim stops: how long the monitor may take to receive its last messages
+LOCKSTEP_DRAIN_S = 5.0
 REPO = Path(__file__).resolve().parents[2]
 PLANNER_MODELS = REPO / "services" / "planner" / "models"
 
@@ -108,6 +118,24 @@ class EpisodeSpec:
             return PLANNER_MODELS / f"{self.planner_split}_{self.planner}.pt"
         return Path(self.planner)
 
+    def to_dict(self) -> dict:
+        """JSON-ready: what an evaluation row stores so the episode can be run again."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> EpisodeSpec:
+        """The spec ``to_dict`` wrote (lists back to tuples); ValueError on an unknown field."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - fields)
+        if unknown:
+            raise ValueError(f"EpisodeSpec: unknown fields {unknown}")
+        kw = dict(d)
+        for key in ("dataset_exclude_ids", "robot_start_m", "robot_goal_m"):
+            if kw.get(key) is not None:
+                kw[key] = tuple(kw[key])
+        kw["overrides"] = tuple(tuple(o) for o in kw.get("overrides", ()))
+        return cls(**kw)
+
 
 @dataclasses.dataclass
 class EpisodeResult:
@@ -154,6 +182,11 @@ class EpisodeResult:
     error: str = ""
     #: why the episode ended (END_REASONS): the robot's outcome, or what cut it short
     end_reason: str = ""
+    #: sha256 of the recorded episode (shared/digest.py): equal digests = the same messages; in
+    #: lockstep the same spec gives the same digest. Empty when nothing was recorded.
+    digest: str = ""
+    #: the EpisodeSpec it ran (``EpisodeSpec.to_dict``): ``python -m tools.evaluate --rerun`` runs it again
+    spec: dict = dataclasses.field(default_factory=dict)
 
 
 def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float, float], tol: float) -> LaunchSpec:
@@ -195,11 +228,15 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
                 args += ["--set", f"robot.start_yaw_rad={float(spec.robot_start_yaw_rad)!r}"]
             if spec.robot_goal_m is not None:
                 args += ["--set", f"robot.goal_m=[{float(spec.robot_goal_m[0])!r}, {float(spec.robot_goal_m[1])!r}]"]
-            args += ["--set", f"max_sim_time_s={spec.time_limit_s + spec.linger_s + 5.0}"]
             if spec.mode == "lockstep":
-                # wait longer than the default 0.5 s (wall) for the controller before free-running:
-                # parallel episodes on a loaded machine must not turn into damping and falls
-                args += ["--set", "lockstep.max_wait_s=5.0"]
+                # the episode ends at a tick of its own, the same one every run: at a fall, after
+                # the goal and the linger, or at the time limit (from the first pose at 20 ms)
+                args += ["--set", f"max_sim_time_s={spec.time_limit_s + LOCKSTEP_END_MARGIN_S}"]
+                args += ["--set", f"lockstep.stop_after_goal_s={spec.linger_s}", "--set", "lockstep.stop_on_fall=true"]
+                names = [n for n in LOCKSTEP_PARTICIPANTS if n in {x.name for x in base.service}]
+                args += ["--set", "lockstep.participants=[" + ", ".join(f'"{n}"' for n in names) + "]"]
+            else:
+                args += ["--set", f"max_sim_time_s={spec.time_limit_s + spec.linger_s + 5.0}"]
             if spec.link:
                 args += ["--set", "link.enabled=true"]
             if spec.mode == "realtime":
@@ -217,6 +254,10 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
             args = ["--set", f'model_path="{spec.model_path()}"', "--set", f"seed={spec.seed}"]
         elif s.name == "goal":
             args = ["serve", "--x", str(goal[0]), "--y", str(goal[1]), "--tolerance", str(tol)]
+            if spec.mode == "lockstep":
+                args += ["--goal-id", "1"]  # a wall-clock id would make every log differ
+        if spec.mode == "lockstep" and s.name in LOCKSTEP_PARTICIPANTS:
+            args.append("--lockstep")
         for svc, kv in spec.overrides:
             if svc == s.name:
                 args += ["--set", kv]
@@ -258,6 +299,9 @@ class EpisodeMonitor:
         self._last_crowd_t: float | None = None
         self._last_step_index = -1
         self.diag: dict[str, msgs.Diagnostics] = {}
+        self.poses = 0
+        self.crowds = 0
+        self.lockstep_error = ""  # the sim stopped lockstep: a participant that never answered
         self.done = threading.Event()
         bus.subscribe(topics.BASE_POSE, self._on_pose)
         bus.subscribe(topics.CROWD, self._on_crowd)
@@ -268,6 +312,7 @@ class EpisodeMonitor:
         bus.subscribe(topics.diagnostics("*"), self._on_diag, key=bus.key("diag/*"))
 
     def _on_pose(self, p: msgs.BasePose) -> None:
+        self.poses += 1
         t = p.header.sim_time_s
         if self.t_start is None:
             self.t_start = t
@@ -279,6 +324,7 @@ class EpisodeMonitor:
             self.t_goal = t
 
     def _on_crowd(self, c: msgs.CrowdState) -> None:
+        self.crowds += 1
         t = c.header.sim_time_s
         for pid, x, y in zip(c.id, c.x_m, c.y_m):
             self.people.setdefault(pid, []).append((t, x, y))
@@ -318,12 +364,25 @@ class EpisodeMonitor:
             self.done.set()
         elif e.type == msgs.EventType.EVENT_COLLISION:
             self.collision_events += 1
+        elif e.type == msgs.EventType.EVENT_FAULT and e.text.startswith("lockstep stopped"):
+            self.lockstep_error = e.text
 
     def _on_diag(self, d: msgs.Diagnostics) -> None:
         self.diag[d.service] = d
 
     def elapsed(self) -> float:
         return 0.0 if self.t_start is None else self.t_last - self.t_start
+
+    def has_everything_from(self, sim: str = "sim") -> bool:
+        """Whether every pose and crowd message the (stopped) sim says it sent has arrived: its
+        final diagnostics count them. A lockstep result is computed only then."""
+        d = self.diag.get(sim)
+        if d is None or d.state != "stopping":
+            return False
+        sent = {c.name: c.value for c in d.counters}
+        return self.poses >= sent.get(f"sent:{topics.BASE_POSE.key}", 0) and self.crowds >= sent.get(
+            f"sent:{topics.CROWD.key}", 0
+        )
 
     def result(self, spec: EpisodeSpec, start_xy: tuple[float, float]) -> EpisodeResult:
         r = EpisodeResult(scenario=spec.scenario, planner=spec.planner, mode=spec.mode, seed=spec.seed)
@@ -399,6 +458,8 @@ def end_reason(result: EpisodeResult, cut: str) -> str:
         return "error"
     if cut in ("interrupted", "wall_timeout"):
         return cut
+    if cut == "sim_end":  # lockstep: the sim stopped at its fall, goal + linger or time limit
+        cut = ""
     if result.falls:
         return "fall"
     if result.goal_reached:
@@ -425,6 +486,7 @@ def run_episode(
 ) -> tuple[EpisodeResult, EpisodeMonitor]:
     """Launch the stack for one episode, wait for the verdict, stop everything."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    earlier = set(out_dir.glob("*.mcap"))  # an earlier run's logs in the same folder are not this episode's
     robot = spec.robot()
     goal = tuple(robot.goal_m)
     tol = robot.goal_tolerance_m
@@ -448,18 +510,42 @@ def run_episode(
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, _stop_then(stop_requested, signal.getsignal(sig)))
     try:
-        launcher.start()
-        bus = Bus("monitor", namespace=namespace, router=env[ENV_ROUTER])
-        monitor = EpisodeMonitor(bus, goal, tol)
+        opened: list = []
+
+        def subscribe_after_router(name: str) -> None:
+            # the monitor listens before anything publishes: it misses no first pose (lockstep
+            # results are computed from every message)
+            if name == "router" and not opened:
+                b = Bus("monitor", namespace=namespace, router=env[ENV_ROUTER])
+                opened.append((b, EpisodeMonitor(b, goal, tol)))
+
+        try:
+            launcher.start(on_ready=subscribe_after_router)
+        finally:
+            if opened:
+                bus, monitor = opened[0]
+        if not opened:
+            subscribe_after_router("router")
+            bus, monitor = opened[0]
         deadline_wall = wall0 + spec.wall_timeout_s
 
         cpu0: list = []  # (wall, per-process CPU seconds) at the first robot pose
+
+        lockstep = spec.mode == "lockstep"
+        sim = launcher.process("sim")
 
         def finished() -> bool:
             if not cpu0 and monitor.t_start is not None:
                 cpu0.append((time.monotonic(), launcher.cpu_seconds()))
             if stop_requested.is_set():
                 cut.append("interrupted")
+            elif lockstep:
+                # the sim ends a lockstep episode at a tick of its own (fall, goal + linger, time
+                # limit, or a participant that never answered): never cut it at a wall-clock moment
+                if not sim.running():
+                    cut.append("sim_end")
+                elif time.monotonic() > deadline_wall:
+                    cut.append("wall_timeout")
             elif monitor.done.is_set():
                 cut.append("fall")
             elif monitor.t_goal is not None and monitor.t_last - monitor.t_goal >= spec.linger_s:
@@ -477,6 +563,18 @@ def run_episode(
         launcher.run(until=finished)
         if cpu0:
             cpu_share = cpu_share_between(cpu0[0], (time.monotonic(), launcher.cpu_seconds()))
+        if cut == ["sim_end"]:
+            drain = time.monotonic() + LOCKSTEP_DRAIN_S  # the last messages may still be on their way
+            while not monitor.has_everything_from("sim") and time.monotonic() < drain:
+                time.sleep(0.02)
+            if not monitor.has_everything_from("sim"):
+                d = monitor.diag.get("sim")
+                error = (
+                    f"the monitor did not get every message of the sim within {LOCKSTEP_DRAIN_S:g} s "
+                    f"(poses {monitor.poses}, crowds {monitor.crowds}, sim state {d.state if d else '-'})"
+                )
+            if monitor.lockstep_error:
+                error = monitor.lockstep_error
     except RuntimeError as exc:
         error = str(exc)
     finally:
@@ -498,8 +596,14 @@ def run_episode(
     result.wall_time_s = time.monotonic() - wall0
     result.log_dir = str(out_dir)
     result.killed_on_stop = list(launcher.killed_on_stop)
-    mcaps = sorted(out_dir.glob("*.mcap"))
+    mcaps = sorted(set(out_dir.glob("*.mcap")) - earlier)
     result.mcap = str(mcaps[-1]) if mcaps else ""
+    result.spec = spec.to_dict()
+    if mcaps:
+        try:
+            result.digest = episode_digest(mcaps).hex
+        except McapReadError as exc:  # a recorder killed on stop can leave a file without a summary
+            result.error = result.error or f"digest: {exc}"
     (out_dir / "episode.json").write_text(json.dumps(dataclasses.asdict(result), indent=2, default=float))
     if getattr(monitor, "robot_xy", None):
         save_trace(monitor, out_dir / "trace.npz")

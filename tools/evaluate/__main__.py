@@ -24,6 +24,10 @@ carry ``mpc_bounds``, the tables group by planner x bounds, and with more than o
 writes ``remark1.md`` and ``remark1.png``. Every table cell is ``value [95 % CI]`` (bootstrap over
 episodes); ``python -m tools.evaluate.report --rescore DIR`` re-tables an older run from its traces.
 
+``--rerun DIR [--episode N] [--realtime]``: run episode N of the sweep in DIR again from its
+stored spec and check it reproduces its digest (tools/evaluate/rerun.py; without ``--episode``:
+list the sweep's episodes).
+
 ``--ray [ADDRESS]``: the episodes as Ray tasks instead of local processes, on a local Ray or on
 the cluster at ADDRESS; same rows, same tables (tools/evaluate/backends.py).
 """
@@ -42,6 +46,7 @@ from tools.evaluate.arms import CONSERVATIVE, arm_overrides, parse_arms
 from tools.evaluate.backends import PoolBackend, RayBackend, run_jobs, signalled
 from tools.evaluate.eth_ucy import episode_spec, substitution_episodes
 from tools.evaluate.report import closest_pair, write_figures, write_tables
+from tools.evaluate.rerun import rerun
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,11 +96,18 @@ def main(argv: list[str] | None = None) -> int:
         help="episodes as Ray tasks (pip install '.[ray]'): a local Ray with --workers CPUs, or the cluster "
         "at ADDRESS (tools/evaluate/backends.py)",
     )
+    ap.add_argument("--rerun", type=Path, default=None, metavar="DIR", help="run an episode of the sweep in DIR again")
+    ap.add_argument("--episode", type=int, default=None, metavar="N", help="with --rerun: which episode (see the list)")
+    ap.add_argument(
+        "--realtime", action="store_true", help="with --rerun: then run it in real time too, for comparison"
+    )
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument(
         "--resume", action="store_true", help="with --out: keep the episodes its results.jsonl has, run the rest"
     )
     args = ap.parse_args(argv)
+    if args.rerun is not None:
+        return rerun(args.rerun, args.episode, args.realtime, args.out)
     planners = [p for p in args.planners.split(",") if p]
     try:
         arms = parse_arms(args.mpc_bounds)

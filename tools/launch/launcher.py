@@ -21,6 +21,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import psutil
@@ -223,7 +224,9 @@ class Launcher:
             time.sleep(0.05)
         return False
 
-    def start(self) -> None:
+    def start(self, on_ready: Callable[[str], None] | None = None) -> None:
+        """Start every service in order; ``on_ready(name)`` after each one is ready (e.g. an
+        episode's monitor subscribes right after the router, before any publisher exists)."""
         for mp in self.procs:
             mp.start()
             if mp.spec.ready_port == 0 and mp.spec.wait_alive:
@@ -233,6 +236,8 @@ class Launcher:
             self.say(f"{mp.spec.name}: pid {mp.pid} {state} (log {mp.log_path})")
             if not ok and not mp.running():
                 raise RuntimeError(f"service '{mp.spec.name}' exited during start-up; see {mp.log_path}")
+            if on_ready is not None:
+                on_ready(mp.spec.name)
         self._ensure_bus()
         # a full GC pass over this process's start-up objects (matplotlib, numpy, ...) paused the
         # watchdog ~130 ms in the soak; frozen objects are not traversed again

@@ -1,0 +1,1 @@
+"""Episode digest of recorded MCAP logs: are two runs of a deterministic episode identical?"""
