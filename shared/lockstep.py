@@ -39,6 +39,10 @@ from google.protobuf.message import Message
 from shared import msgs, topics
 from shared.topics import Topic
 
+#: the services that shape an episode, so take part in the stack's lockstep: the sim's default
+#: participants, the episodes' and the secure mode's access rules (the recorder and the router
+#: only carry messages)
+PARTICIPANTS: tuple[str, ...] = ("wbc", "mpc", "planner", "goal", "viz")
 #: how long a participant repeats its join before the sim has it (wall clock: start-up only)
 JOIN_PERIOD_S = 0.2
 #: messages kept per input and publisher: enough for every message that can arrive ahead of the

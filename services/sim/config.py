@@ -11,6 +11,7 @@ from pathlib import Path
 
 from robot_model.hardware import CommandDelay, HardwareConfig
 from shared.config import ANY, NON_NEGATIVE, POSITIVE, Range, load_dataclass
+from shared.lockstep import PARTICIPANTS
 from shared.lowlevel import LinkConfig
 
 CONFIG_PATH = Path(__file__).with_name("config.toml")
@@ -43,7 +44,7 @@ class LockstepConfig:
     RANGES = {"max_wait_s": NON_NEGATIVE, "stop_after_goal_s": ANY}
     #: the services that shape the episode: the sim starts tick 0 when every one has joined, and
     #: publishes a tick only when each answer due by then is in. The WBC (every tick) is required.
-    participants: tuple[str, ...] = ("wbc", "mpc", "planner", "goal", "viz")
+    participants: tuple[str, ...] = PARTICIPANTS
     #: a participant that has not joined, or not answered, for this long (wall clock) is an error
     #: that stops the sim with its name; it never changes what a run computes. 0 = wait forever.
     max_wait_s: float = 60.0

@@ -69,7 +69,7 @@ class SimService(Service):
     ports = Ports(
         inputs=(topics.JOINT_COMMAND,),
         outputs=(topics.ROBOT_STATE, topics.BASE_POSE, topics.CROWD, topics.SCENE),
-        rate="1 kHz physics and state (lockstep: one tick per command)",
+        rate="1 kHz physics and state (lockstep: the clock and scheduler of every participant)",
     )
 
     def __init__(self, bus: Bus, config: SimConfig | None = None, *, realtime: bool = False) -> None:

@@ -5,7 +5,7 @@ namespaces, through the delaying relay (docs/ARCHITECTURE.md "Two hosts"); print
 
 The same runs, with the same checks, as ``test_robot_walks_to_its_goal_across_two_hosts`` and
 (``--link-down``: the link drops for 2 s mid-walk) ``test_offboard_link_down_for_2_s_robot_holds_
-then_planning_rejoins``, which run them in lockstep. Needs root for the namespaces.
+then_planning_rejoins`` (the walk in lockstep, the link-down run in real time). Needs root for the namespaces.
 """
 
 from __future__ import annotations

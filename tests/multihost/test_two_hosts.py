@@ -40,8 +40,11 @@ def hosts():
 
 
 def reached(goal: tuple[float, float], tol: float):
+    """Done: a second after the goal, or (lockstep) the sim ended the episode and everything it
+    sent has arrived; the caller checks that the goal was reached."""
+
     def done(m) -> bool:
-        return m.t_goal is not None and m.t_last - m.t_goal >= 1.0
+        return (m.t_goal is not None and m.t_last - m.t_goal >= 1.0) or m.has_everything_from("sim")
 
     return done
 
@@ -62,6 +65,7 @@ def walk_across_two_hosts(hosts: netns.TwoHosts, tmp_path: Path, mode: str) -> d
         clocks = {s: stack.bus.clock_offset(s) for s in ("sim", "wbc", "recorder", "planner", "mpc")}
         ok = stack.run_until(reached(stack.goal, stack.tolerance), timeout_s=300.0)
         m = stack.monitor
+        ok = ok and m.t_goal is not None
         where = f"robot at {m.robot_xy[-1][1:] if m.robot_xy else None}, sim t {m.elapsed():.1f} s"
     finally:
         stack.stop()
@@ -136,8 +140,9 @@ def test_offboard_link_down_for_2_s_robot_holds_then_planning_rejoins(hosts, tmp
     """The link drops for 2 s mid-walk (every connection reset, new ones refused): the robot,
     left without step commands, walks in place or stands and does not fall; the offboard
     services reconnect by themselves and the robot walks on to its goal; the recorder (offboard)
-    says what it missed."""
-    print(json.dumps(link_down_across_two_hosts(hosts, tmp_path, "lockstep"), indent=1))
+    says what it missed. In real time: in deterministic lockstep the sim would wait for the
+    planning layers instead, so the robot is never left without them."""
+    print(json.dumps(link_down_across_two_hosts(hosts, tmp_path, "realtime"), indent=1))
 
 
 def link_down_across_two_hosts(hosts: netns.TwoHosts, tmp_path: Path, mode: str) -> dict:

@@ -39,6 +39,7 @@ from services.sim.scenario import RobotSpec, load_scenario  # TODO(move to share
 from shared import msgs, topics
 from shared.digest import episode_digest
 from shared.limits import load_limits
+from shared.lockstep import PARTICIPANTS
 from shared.mcap_io import McapReadError
 from shared.transport import ENV_ROUTER, Bus
 from shared.transport import free_loopback_port as free_port
@@ -47,9 +48,6 @@ from tools.launch.launcher import Launcher
 from tools.launch.spec import LaunchSpec, load_launch
 
 STACK_FILE = Path(__file__).with_name("stack.toml")
-#: the services that take part in lockstep with the sim (shared/lockstep.py): every one that shapes
-#: the episode or its record; the recorder and the router only carry it
-LOCKSTEP_PARTICIPANTS = ("wbc", "mpc", "planner", "goal", "viz")
 #: a lockstep episode's sim stops this long after the time limit (the limit counts from the first
 #: pose, 20 ms in)
 LOCKSTEP_END_MARGIN_S = 0.1
@@ -233,7 +231,7 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
                 # the goal and the linger, or at the time limit (from the first pose at 20 ms)
                 args += ["--set", f"max_sim_time_s={spec.time_limit_s + LOCKSTEP_END_MARGIN_S}"]
                 args += ["--set", f"lockstep.stop_after_goal_s={spec.linger_s}", "--set", "lockstep.stop_on_fall=true"]
-                names = [n for n in LOCKSTEP_PARTICIPANTS if n in {x.name for x in base.service}]
+                names = [n for n in PARTICIPANTS if n in {x.name for x in base.service}]
                 args += ["--set", "lockstep.participants=[" + ", ".join(f'"{n}"' for n in names) + "]"]
             else:
                 args += ["--set", f"max_sim_time_s={spec.time_limit_s + spec.linger_s + 5.0}"]
@@ -256,7 +254,7 @@ def build_launch(spec: EpisodeSpec, port: int, out_dir: Path, goal: tuple[float,
             args = ["serve", "--x", str(goal[0]), "--y", str(goal[1]), "--tolerance", str(tol)]
             if spec.mode == "lockstep":
                 args += ["--goal-id", "1"]  # a wall-clock id would make every log differ
-        if spec.mode == "lockstep" and s.name in LOCKSTEP_PARTICIPANTS:
+        if spec.mode == "lockstep" and s.name in PARTICIPANTS:
             args.append("--lockstep")
         for svc, kv in spec.overrides:
             if svc == s.name:

@@ -41,11 +41,12 @@ import time
 from pathlib import Path
 
 from services.sim.scenario import list_scenarios
+from shared.machine import facts_line
 from tools.demo.episode import EpisodeSpec
 from tools.evaluate.arms import CONSERVATIVE, arm_overrides, parse_arms
 from tools.evaluate.backends import PoolBackend, RayBackend, run_jobs, signalled
 from tools.evaluate.eth_ucy import episode_spec, substitution_episodes
-from tools.evaluate.report import closest_pair, write_figures, write_tables
+from tools.evaluate.report import closest_pair, provenance, write_figures, write_tables
 from tools.evaluate.rerun import rerun
 
 
@@ -108,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.rerun is not None:
         return rerun(args.rerun, args.episode, args.realtime, args.out)
+    facts = facts_line()  # the machine as the run starts, for its results files
+    command = "python -m tools.evaluate " + " ".join(sys.argv[1:] if argv is None else argv)
     planners = [p for p in args.planners.split(",") if p]
     try:
         arms = parse_arms(args.mpc_bounds)
@@ -152,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
                     jobs.append((spec, str(out / f"{ep.name}-{planner}{_arm_suffix(arm)}"), ep.meta() | _arm_meta(arm)))
         out.mkdir(parents=True, exist_ok=True)
         results = _run(jobs, out, args.workers, args.ray, args.resume)
-        text, tables = write_tables(out, results, dataset=True)
+        text, tables = write_tables(out, results, dataset=True, header=provenance(command, facts, results))
         figs = write_figures(out, results, name="fig4cd_eth_ucy.png", choose=closest_pair)
         print(text)
         print(f"results: {out / 'results.jsonl'}; tables and figures: {', '.join(str(f) for f in tables + figs)}")
@@ -184,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
                     jobs.append((spec, str(out / name), {"scenario": scen, "seed": seed, **_arm_meta(arm)}))
     out.mkdir(parents=True, exist_ok=True)
     results = _run(jobs, out, args.workers, args.ray, args.resume)
-    table, tables = write_tables(out, results, dataset=False)
+    table, tables = write_tables(out, results, dataset=False, header=provenance(command, facts, results))
     figs = write_figures(out, results)
     print(table)
     print(f"results: {out / 'results.jsonl'}; tables and figures: {', '.join(str(f) for f in tables + figs)}")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import math
 import sys
@@ -501,15 +502,47 @@ def write_remark1_figure(out: Path, results: list[dict], name: str = "remark1.pn
     return p
 
 
-def write_tables(out: Path, results: list[dict], dataset: bool) -> tuple[str, list[Path]]:
+def digest_of_digests(results: list[dict]) -> str:
+    """sha256 over each episode's folder name and digest, sorted by name: one figure that says
+    whether two sweeps ran the same episodes to the same logs (empty digests count as such)."""
+    h = hashlib.sha256()
+    for name, digest in sorted((Path(r.get("log_dir", "")).name, str(r.get("digest", ""))) for r in results):
+        h.update(f"{name} {digest}\n".encode())
+    return h.hexdigest()
+
+
+def provenance(command: str, facts: str, results: list[dict]) -> str:
+    """The lines a results file opens with: how to reproduce it and what it ran on."""
+    missing = sum(1 for r in results if not r.get("digest"))
+    return (
+        f"Command: `{command}`\n\n"
+        f"Machine (measured when the run started): {facts}\n\n"
+        f"Episodes: {len(results)}; digest of digests `{digest_of_digests(results)}`"
+        + (f" ({missing} without a digest)" if missing else "")
+        + "; each episode's digest and spec are in `results.jsonl` (`--rerun DIR --episode N` runs one again).\n\n"
+    )
+
+
+def _after_title(text: str, header: str) -> str:
+    """``header`` after the Markdown title line of ``text`` (or first, when there is none)."""
+    if not header:
+        return text
+    first, sep, rest = text.partition("\n")
+    if first.startswith("# "):
+        return f"{first}\n\n{header}{rest.lstrip(chr(10))}"
+    return header + text
+
+
+def write_tables(out: Path, results: list[dict], dataset: bool, header: str = "") -> tuple[str, list[Path]]:
     """The run folder's tables: ``eth_ucy.md`` (dataset) or ``summary.md``, and with more than one
-    MPC bound arm ``remark1.md`` + ``remark1.png``. Returns the main table's text and the files."""
+    MPC bound arm ``remark1.md`` + ``remark1.png``, each opened by ``header`` (``provenance``).
+    Returns the main table's text and the files."""
     text = eth_ucy_report(results) if dataset else summary_table(results)
     main = out / ("eth_ucy.md" if dataset else "summary.md")
-    main.write_text(text)
+    main.write_text(_after_title(text, header))
     paths = [main]
     if len({bounds_of(r) for r in results}) > 1:
-        (out / "remark1.md").write_text(remark1_report(results))
+        (out / "remark1.md").write_text(_after_title(remark1_report(results), header))
         paths.append(out / "remark1.md")
         fig = write_remark1_figure(out, results)
         paths += [fig] if fig else []

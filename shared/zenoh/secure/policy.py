@@ -26,6 +26,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from shared.lockstep import PARTICIPANTS
+
 NS = "{ns}"
 REPLAY = "{replay}"
 DEFAULT_NAMESPACE = "digit"
@@ -53,23 +55,49 @@ def _ns(*relative: str) -> tuple[str, ...]:
     return tuple(f"{NS}/{r}" for r in relative)
 
 
+def _lockstep(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(puts, subscriptions) of a lockstep participant: its own join and answers, its own ticks.
+    Only the sim may put ticks, and each answer is its participant's, so no one can advance the
+    episode or speak for another service."""
+    return _ns(f"lockstep/join/{name}", f"lockstep/done/{name}"), _ns(f"lockstep/tick/{name}")
+
+
+_SIM_LOCKSTEP = (
+    _ns(*(f"lockstep/tick/{n}" for n in PARTICIPANTS)),
+    _ns(*(f"lockstep/{k}/{n}" for k in ("join", "done") for n in PARTICIPANTS)),
+)
+
+
+def _with(puts: tuple[str, ...], subs: tuple[str, ...], extra: tuple[tuple[str, ...], tuple[str, ...]]):
+    return (*puts, *extra[0]), (*subs, *extra[1])
+
+
 IDENTITIES: tuple[Identity, ...] = (
     # link/<name>: where its end of the low-level link receives (shared/lowlevel.py); only the
     # peer may read it, and only the owner may put it, so no one else can redirect the 1 kHz pair
     Identity(
         "sim",
-        _ns("state/robot", "state/pose", "crowd/state", "viz/scene", "viz/tf", "link/sim", "batch/state/robot"),
-        _ns("cmd/joint", "link/wbc"),
+        *_with(
+            _ns("state/robot", "state/pose", "crowd/state", "viz/scene", "viz/tf", "link/sim", "batch/state/robot"),
+            _ns("cmd/joint", "link/wbc"),
+            _SIM_LOCKSTEP,
+        ),
     ),
     Identity(
         "wbc",
-        _ns("cmd/joint", "gait/status", "link/wbc", "batch/cmd/joint"),
-        _ns("state/robot", "plan/step", "link/sim"),
+        *_with(
+            _ns("cmd/joint", "gait/status", "link/wbc", "batch/cmd/joint"),
+            _ns("state/robot", "plan/step", "link/sim"),
+            _lockstep("wbc"),
+        ),
     ),
-    Identity("mpc", _ns("plan/step"), _ns("crowd/state", "gait/status", "plan/goal", "plan/path")),
-    Identity("planner", _ns("plan/path"), _ns("crowd/state", "plan/goal", "state/pose")),
-    Identity("goal", _ns("plan/goal"), _ns("plan/goal")),
-    Identity("viz", _ns("viz/plan"), _ns("plan/path", "plan/step", "gait/status")),
+    Identity(
+        "mpc",
+        *_with(_ns("plan/step"), _ns("crowd/state", "gait/status", "plan/goal", "plan/path"), _lockstep("mpc")),
+    ),
+    Identity("planner", *_with(_ns("plan/path"), _ns("crowd/state", "plan/goal", "state/pose"), _lockstep("planner"))),
+    Identity("goal", *_with(_ns("plan/goal"), _ns("plan/goal"), _lockstep("goal"))),
+    Identity("viz", *_with(_ns("viz/plan"), _ns("plan/path", "plan/step", "gait/status"), _lockstep("viz"))),
     Identity("recorder", (), (f"{NS}/**", f"{REPLAY}/**"), (f"{NS}/alive/*",), queries_clocks=True),
     # The replay lives in its sandbox: everything under {replay}/**, nothing under {ns}.
     Identity(
