@@ -38,8 +38,9 @@ GAIT_TIMEOUT_S = 0.5
 #: continue it (a restarted sim; one forged status must not reset the plan)
 SIM_TIME_MAX_JUMP_S = 5.0
 SIM_TIME_EVIDENCE = 3
-#: lockstep: gait status -> step command, in 1 ms ticks (the real-time p50 of that hop)
-LOCKSTEP_LATENCY_TICKS = 4
+#: lockstep: gait status -> step command, in 1 ms ticks: the real-time p50 of that hop, 8.5 ms
+#: (`./stack demo` on head_on, then `./stack latency --mcap ... --end-time stamp`, chain gait->step)
+LOCKSTEP_LATENCY_TICKS = 9
 
 _MODE = {
     StepMode.TRACK_PATH: msgs.StepMode.STEP_TRACK_PATH,

@@ -43,8 +43,9 @@ HISTORY_LEN = 8
 #: it (a restarted sim); a single pose out of line is refused
 POSE_TIME_MAX_JUMP_S = 5.0
 POSE_TIME_EVIDENCE = 3
-#: lockstep: pose -> path, in 1 ms ticks (the real-time p50 of that hop)
-LOCKSTEP_LATENCY_TICKS = 25
+#: lockstep: pose -> path, in 1 ms ticks: the real-time p50 of that hop, 14.4 ms
+#: (`./stack demo` on head_on, then `./stack latency --mcap ... --end-time stamp`, chain pose->path)
+LOCKSTEP_LATENCY_TICKS = 15
 
 
 def sway_free_position(samples: np.ndarray, t_now_s: float, window_s: float) -> np.ndarray:

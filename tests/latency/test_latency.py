@@ -137,6 +137,26 @@ def test_custom_chain_and_stamp_end_time() -> None:
         ChainConfig(topics=["a/b", "c/d"], links=["bogus"]).validate()
 
 
+def test_sim_link_pairs_a_decision_with_the_input_of_its_sim_time() -> None:
+    """``sim``: the path planned at a pose's simulation time, whatever arrived in between; a path
+    of another sim time is not that pose's."""
+    an = Analyzer("ns", LatencyConfig(chains=[parse_chain("state/pose,sim:plan/path")], end_time="stamp"))
+    for i in range(40):  # poses at 25 Hz; a path every 10th pose, 14 ms after it
+        t_sim, stamp = 0.02 + 0.04 * i, T0 + i * 40 * MS
+        pose = header(msgs.BasePose(), stamp)
+        pose.header.sim_time_s = t_sim
+        an.add(Observation("ns/state/pose", enc(msgs.BasePose), pose.SerializeToString(), stamp + 10))
+        if i % 10 == 0:
+            path = header(msgs.Path(), stamp + 14 * MS)
+            path.header.sim_time_s = t_sim
+            an.add(Observation("ns/plan/path", enc(msgs.Path), path.SerializeToString(), stamp + 15 * MS))
+    odd = header(msgs.Path(), T0 + 5 * MS)
+    odd.header.sim_time_s = 0.51  # no pose at 0.51 s: matches nothing
+    an.add(Observation("ns/plan/path", enc(msgs.Path), odd.SerializeToString(), T0 + 6 * MS))
+    e2e = an.report()["chains"][0]["end_to_end_us"]
+    assert e2e["n"] == 4 and e2e["min"] == pytest.approx(14000.0) and e2e["max"] == pytest.approx(14000.0)
+
+
 @pytest.mark.parametrize("content", [b"", b"definitely not an mcap", b"\x89MCAP0\r\n\x01\x00\x00"])
 def test_unreadable_mcap_is_one_line_error(tmp_path: Path, content: bytes) -> None:
     bad = tmp_path / "bad.mcap"

@@ -51,6 +51,9 @@ STACK_FILE = Path(__file__).with_name("stack.toml")
 #: a lockstep episode's sim stops this long after the time limit (the limit counts from the first
 #: pose, 20 ms in)
 LOCKSTEP_END_MARGIN_S = 0.1
+#: how often the episode samples each process's CPU time: a process that exits (the lockstep sim)
+#: is counted up to its last sample
+CPU_SAMPLE_S = 0.2
 #: after a lockstep sim stops: how long the monitor may take to receive its last messages
 LOCKSTEP_DRAIN_S = 5.0
 REPO = Path(__file__).resolve().parents[2]
@@ -532,9 +535,14 @@ def run_episode(
         lockstep = spec.mode == "lockstep"
         sim = launcher.process("sim")
 
+        cpu_at = [0.0]
+
         def finished() -> bool:
             if not cpu0 and monitor.t_start is not None:
                 cpu0.append((time.monotonic(), launcher.cpu_seconds()))
+            elif cpu0 and time.monotonic() - cpu_at[0] >= CPU_SAMPLE_S:
+                cpu_at[0] = time.monotonic()
+                launcher.cpu_seconds()  # keeps each process's figure for when it has exited
             if stop_requested.is_set():
                 cut.append("interrupted")
             elif lockstep:

@@ -6,7 +6,8 @@ fully decoded. Anything malformed, of the wrong schema or non-finite is
 dropped and counted by reason: reported, never used.
 
 Chains follow header stamps. For a link A -> B, B "uses" A when B's
-cause_stamp_ns (or plan_stamp_ns) equals A's stamp_ns. Only the *first* B
+cause_stamp_ns (or plan_stamp_ns) equals A's stamp_ns, or (link ``sim``) when
+B's sim_time_s equals A's. Only the *first* B
 that uses a given A counts: a 1 kHz torque stream carries the same plan
 stamp for a whole step, and the latency of interest is until the plan first
 reached the actuators. End-to-end latency = end time of the last message
@@ -16,6 +17,7 @@ reached the actuators. End-to-end latency = end time of the last message
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import Counter, defaultdict
 from collections.abc import Iterable
 from typing import Any, NamedTuple
@@ -68,6 +70,7 @@ class TopicSeries:
     plan: list[int] = dataclasses.field(default_factory=list)
     time: list[int] = dataclasses.field(default_factory=list)
     local: list[int] = dataclasses.field(default_factory=list)  # stamp in the reference clock
+    sim: list[int] = dataclasses.field(default_factory=list)  # sim_time_s in whole microseconds
 
 
 @dataclasses.dataclass
@@ -153,6 +156,7 @@ class Analyzer:
             s.plan.append(h.plan_stamp_ns)
             s.time.append(obs.time_ns)
             s.local.append(local)
+            s.sim.append(round(h.sim_time_s * 1e6) if math.isfinite(h.sim_time_s) else -1)
 
     def _add_diag(self, rel: str, schema: str | None, obs: Observation) -> None:
         if schema != DIAG_SCHEMA:
@@ -182,26 +186,31 @@ class Analyzer:
             order = np.argsort(np.asarray(s.time, dtype=np.int64), kind="stable")
             uses: dict[int, int] = {}
             for j in order.tolist():
-                refs = (s.cause[j],) if kind == "cause" else (s.plan[j],) if kind == "plan" else (s.cause[j], s.plan[j])
+                if kind == "sim":
+                    refs: tuple[int, ...] = (s.sim[j],)
+                elif kind == "cause":
+                    refs = (s.cause[j],)
+                else:
+                    refs = (s.plan[j],) if kind == "plan" else (s.cause[j], s.plan[j])
                 for r in refs:
-                    if r and r not in uses:
+                    if r > 0 and r not in uses:
                         uses[r] = j
             first_use.append(uses)
         start = self.series.get(c.topics[0], TopicSeries())
         e2e: list[int] = []
         hops: list[list[int]] = [[] for _ in kinds]
         end_by_time = self.cfg.end_time == "receive"
-        for stamp0, local0 in zip(start.stamp, start.local):
-            stamp, local = stamp0, local0
+        for stamp0, local0, sim0 in zip(start.stamp, start.local, start.sim):
+            stamp, local, sim = stamp0, local0, sim0
             hop_vals: list[int] = []
             j = -1
             for k, uses in enumerate(first_use):
-                j = uses.get(stamp, -1)
+                j = uses.get(sim if kinds[k] == "sim" else stamp, -1)
                 if j < 0:
                     break
                 down = self.series[c.topics[k + 1]]
                 hop_vals.append(down.local[j] - local)
-                stamp, local = down.stamp[j], down.local[j]
+                stamp, local, sim = down.stamp[j], down.local[j], down.sim[j]
             else:
                 last = self.series[c.topics[-1]]
                 end = last.time[j] if end_by_time else last.local[j]

@@ -3,8 +3,10 @@
 A chain is a list of topics (keys below the namespace) and, between each
 pair, the header field of the downstream message that names the upstream
 one: ``cause`` (cause_stamp_ns == upstream stamp_ns), ``plan``
-(plan_stamp_ns == upstream stamp_ns) or ``any`` (either; stamps are unique
-monotonic ns, so ``any`` cannot match the wrong message).
+(plan_stamp_ns == upstream stamp_ns), ``any`` (either; stamps are unique
+monotonic ns, so ``any`` cannot match the wrong message), or ``sim`` (the same
+header sim_time_s: a decision taken at the simulation time of the message it
+was taken on, e.g. the planner's path at its pose's time).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import dataclasses
 from pathlib import Path
 
 CONFIG_PATH = Path(__file__).with_name("config.toml")
-LINKS = ("cause", "plan", "any")
+LINKS = ("cause", "plan", "any", "sim")
 END_TIMES = ("receive", "stamp")
 
 

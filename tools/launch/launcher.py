@@ -156,6 +156,7 @@ class Launcher:
         self.events_sent = 0  # supervision events published (stall / lost / resumed)
         self.health: HealthMonitor | None = None
         self._stopping = threading.Event()
+        self._cpu_seen: dict[str, float] = {}  # service -> CPU seconds when last seen running
         self.killed_on_stop: list[str] = []  # services SIGKILLed by stop(): no exit within the timeout
 
     def say(self, text: str) -> None:
@@ -271,8 +272,10 @@ class Launcher:
         raise KeyError(name)
 
     def cpu_seconds(self) -> dict[str, float]:
-        """CPU time (user + system, s, all threads) each running service has used so far, and this
-        launching process's own ("launcher": supervision plus whatever else runs in it)."""
+        """CPU time (user + system, s, all threads) each service has used so far, and this
+        launching process's own ("launcher": supervision plus whatever else runs in it). A
+        service that has exited keeps the figure of the last call that saw it running (a lockstep
+        sim ends its episode by exiting): call this often enough for that to be close."""
         out: dict[str, float] = {}
         for mp in self.procs:
             if mp.running() and mp.pid is not None:
@@ -280,7 +283,8 @@ class Launcher:
                     t = psutil.Process(mp.pid).cpu_times()
                 except psutil.Error:
                     continue
-                out[mp.spec.name] = t.user + t.system
+                self._cpu_seen[mp.spec.name] = t.user + t.system
+        out.update(self._cpu_seen)
         own = psutil.Process().cpu_times()
         out["launcher"] = own.user + own.system
         return out
