@@ -22,6 +22,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+
+from shared.machine import facts_line  # noqa: E402
 
 
 def run(args: list[str], home: Path) -> float:
@@ -41,6 +44,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args()
     out = a.out or Path(tempfile.mkdtemp(prefix="bench_ray_"))
+    print(f"machine: {facts_line()}")
     common = ["--scenarios", "ci_short", "--seeds", str(a.seeds), "--planners", "stl,nostl"]
     common += ["--workers", str(a.workers), "--time-limit", "25"]
     rows, wall = {}, {}
@@ -62,6 +66,9 @@ def main() -> int:
     print(f"episodes: {n} (ci_short x {a.seeds} seeds x stl, nostl), {a.workers} workers, results in {out}")
     print(f"wall time: pool {wall['pool']:.0f} s, ray {wall['ray']:.0f} s (ray includes starting a local Ray)")
     print(f"same outcome and end reason: {same} / {n}")
+    pool, ray = rows["pool"], rows["ray"]
+    digests = sum(1 for k in pool if k in ray and pool[k].get("digest") == ray[k].get("digest") != "")
+    print(f"same episode digest: {digests} / {n}")
     if dt:
         print(f"time to goal |pool - ray|: median {sorted(dt)[len(dt) // 2]:.2f} s, max {max(dt):.2f} s")
     for name in ("pool", "ray"):
