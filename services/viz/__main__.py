@@ -83,8 +83,10 @@ class VizService(Service):
                 sph.pose.orientation.w = 1.0
                 sph.size.x = sph.size.y = sph.size.z = 0.06
                 sph.color.r, sph.color.g, sph.color.b, sph.color.a = 0.2, 0.4, 1.0, 1.0
-        # a snapshot (the gait callback appends on Zenoh's thread) of the footholds up to now
-        steps = [(x, y) for t, x, y in tuple(self.footsteps) if t <= t_s + 1e-9][-FOOTSTEPS_KEPT:]
+        # a snapshot (the gait callback appends on Zenoh's thread) of the footholds before now: in
+        # lockstep the statuses of earlier ticks are all here (the newest is the marked one), the
+        # status of this very tick may or may not be, so it is left out
+        steps = [(x, y) for t, x, y in tuple(self.footsteps) if t < t_s - 1e-6][-FOOTSTEPS_KEPT:]
         if steps:
             e = m.entities.add(id="footsteps", frame_id="world")
             for x, y in steps:

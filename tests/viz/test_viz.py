@@ -79,3 +79,17 @@ def test_foxglove_layout_names_the_scene_topics():
             assert name in desc.fields_by_name, path
             field = desc.fields_by_name[name]
             desc = field.message_type if field.message_type is not None else desc
+
+
+def test_a_lockstep_scene_draws_the_footholds_before_its_tick_only():
+    """In lockstep the gait status of the tick being drawn may or may not have arrived yet: it is
+    left out, so what is drawn does not depend on arrival order; earlier ones are drawn."""
+    viz = VizService(None)
+    for k, t in enumerate((0.1, 0.2, 0.3)):
+        g = gait(k)
+        g.header.sim_time_s = t
+        viz.note_footstep(g)
+    cubes = {e.id: e for e in viz.build({}, 0.3).entities}["footsteps"].cubes
+    assert len(cubes) == 2  # 0.1 and 0.2, not the status of 0.3 itself
+    assert viz.build({}, 0.1).entities == []  # nothing before the first
+    assert len({e.id: e for e in viz.build({}).entities}["footsteps"].cubes) == 3  # real time: all
