@@ -9,7 +9,7 @@ import pytest
 from services.sim.scenario import list_scenarios, load_scenario
 from shared.config import ConfigError
 
-SHIPPED = ("head_on", "crossing", "overtaking", "dense_group", "standing_group")
+SHIPPED = ("head_on", "crossing", "overtaking", "dense_group", "standing_group", "crowd30")
 
 GOOD = """
 name = "t"
