@@ -426,7 +426,7 @@ def deployed_tables(all_results: list[dict[str, Any]]) -> list[str]:
         "",
         "## Selection rules compared (deployed ADE / FDE in m, share of windows violating any spec)",
         "",
-        "goal: endpoint closest to the goal (the rule before session 9); medoid: least mean distance to the",
+        "goal: endpoint closest to the goal (the earlier rule); medoid: least mean distance to the",
         "other kept candidates; density: highest Gaussian kernel density (0.3 m); mode: the method's mode",
         "path (CVAE: decode of z = 0; sampled baselines: their noiseless path) if it is kept, else the medoid;",
         "crowd: medoid of the candidates keeping 0.55 m from every neighbour's constant-velocity prediction.",
