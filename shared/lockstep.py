@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import heapq
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -160,6 +161,15 @@ class Coordinator:
         self.pending: dict[str, collections.deque[tuple[int, int]]] = {n: collections.deque() for n in self.members}
         #: what an every-tick participant was last told is in force, per input
         self._told: dict[str, dict[str, Mark | None]] = {n: {} for n, m in self.members.items() if m.every_tick}
+        #: per every-tick participant, the effect ticks of marks recorded on its inputs that it has
+        #: not been told of yet (a heap): its 1 kHz check is one comparison while nothing changes
+        self._changes: dict[str, list[int]] = {n: [] for n in self._told}
+        self._watchers: dict[str, list[str]] = collections.defaultdict(list)
+        for n in self._told:
+            m = self.members[n]
+            for t in m.inputs:
+                if t != m.trigger:
+                    self._watchers[t].append(n)
         self._periodic = [m for m in self.members.values() if m.schedule.period_ticks > 1]
         self._by_trigger: dict[str, list[Member]] = collections.defaultdict(list)
         for m in self.members.values():
@@ -169,6 +179,8 @@ class Coordinator:
 
     def published(self, topic: str, source: str, seq: int, effect_tick: int) -> None:
         self.ledger.record(topic, source, seq, effect_tick)
+        for name in self._watchers.get(topic, ()):
+            heapq.heappush(self._changes[name], effect_tick)
 
     def due_at(self, tick: int) -> list[Member]:
         """Periodic participants due at ``tick`` (every-tick and triggered ones are not here)."""
@@ -196,6 +208,11 @@ class Coordinator:
     def changed_inputs(self, member: Member, tick: int) -> list[tuple[str, Mark]] | None:
         """For an every-tick participant: its marks at ``tick`` if any changed since it was last
         told (then it is told now), else None. Its trigger (the state) is not among them."""
+        pending = self._changes[member.name]
+        if not pending or pending[0] > tick:
+            return None  # nothing recorded on its inputs takes effect by now: nothing changed
+        while pending and pending[0] <= tick:
+            heapq.heappop(pending)
         told = self._told[member.name]
         now = {t: self.ledger.in_force(t, tick) for t in member.inputs if t != member.trigger}
         if all(told.get(t) == mark for t, mark in now.items()):
@@ -211,7 +228,12 @@ class Coordinator:
             raise LockstepError(f"{name} answered tick {tick}, expected {expected}")
         _, effect = q.popleft()
         for topic, source, seq in outputs:
-            self.ledger.record(topic, source, seq, effect)
+            self.published(topic, source, seq, effect)
+
+    def blocked(self, tick: int) -> bool:
+        """Whether an answer must be in before the state of ``tick`` goes out (``blocking`` names
+        them); the sim asks this every tick."""
+        return any(q and q[0][1] <= tick for q in self.pending.values())
 
     def blocking(self, tick: int) -> list[tuple[str, int]]:
         """Answers that must be in before the state of ``tick`` goes out: (participant, tick)."""

@@ -226,6 +226,8 @@ class SimService(Service):
     def _wait(self, done, what) -> bool:
         """Wait (lock held, released while waiting) until ``done()``; False when the episode stops
         instead: a stop, or ``max_wait_s`` without progress (then the error names ``what()``)."""
+        if done():
+            return True  # the common case, every tick: no clock read
         limit = self.config.lockstep.max_wait_s
         deadline = time.monotonic() + limit if limit > 0 else None
         while not done():
@@ -333,7 +335,7 @@ class SimService(Service):
         core, coord = self.core, self._coord
         core.step_physics()
         j = core.tick
-        if not self._wait(lambda: not coord.blocking(j), lambda: _names(coord.blocking(j))):
+        if coord.blocked(j) and not self._wait(lambda: not coord.blocked(j), lambda: _names(coord.blocking(j))):
             return
         for m in self._every_tick:
             changed = coord.changed_inputs(m, j)

@@ -70,6 +70,10 @@ def test_answer_takes_effect_at_tick_plus_latency_and_blocks_until_then():
     assert c.blocking(14) == []
     assert c.ledger.in_force("plan/step", 13) is None
     assert c.ledger.in_force("plan/step", 14) == ("mpc", 3)
+    # the WBC is told of the answer at the tick it takes effect, not before
+    wbc = c.members["wbc"]
+    assert c.changed_inputs(wbc, 13) is None
+    assert c.changed_inputs(wbc, 14) == [("plan/step", ("mpc", 3))]
 
 
 def test_an_answer_out_of_turn_is_an_error_naming_the_tick():
