@@ -191,7 +191,6 @@ class Service:
             raise ValueError(f"{self.name} declares no lockstep schedule (Ports.lockstep)")
         if latency_ticks is not None:
             sched = dataclasses.replace(sched, latency_ticks=latency_ticks)
-        self.lockstep_schedule = sched
         trig = self.ports.trigger.key if self.ports.trigger is not None else ""
         join = join_message(self.name, sched, trig, sorted(self.ports.input_keys()), sorted(self.ports.output_keys()))
         self.lockstep = Participant(self.bus, self.name, join, wait_s)
